@@ -1,0 +1,18 @@
+"""hrcmap: where a human-robot collaboration impedance controller is stable, how hard it
+pushes, and why.
+
+Subpackages: :mod:`hrcmap.sim` (models and integrators), :mod:`hrcmap.analysis`
+(stability, equilibria, certificates), :mod:`hrcmap.sweeps` (grids, execution, storage),
+:mod:`hrcmap.reports` (figures and documents), and the thin :mod:`hrcmap.cli`.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from ._errors import InputError
+
+try:
+    __version__ = version("hrcmap")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0+unknown"
+
+__all__ = ["InputError", "__version__"]

@@ -1,0 +1,304 @@
+"""Exact stability, the paper's criterion, boundary type and equilibrium (design.md 1.2-1.3).
+
+Everything here is elementwise arithmetic over a structure of arrays (one array per
+parameter), which XLA fuses into a single loop; batched 4x4 ``eigvals`` or ``dot_general``
+are far slower on CPU. The characteristic polynomial of A = [[0, I], [-S, -D]] is
+
+    det(lambda^2 I + lambda D + S) = lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4,
+    a1 = d1 + d2, a2 = s11 + s22 + d1 d2, a3 = d1 s22 + d2 s11, a4 = det S,
+
+and the quartic is Hurwitz iff a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and
+Delta3 = a3 Delta2 - a1^2 a4 > 0 (Routh-Hurwitz). The spectral abscissa comes from the
+real factorisation of the quartic into two quadratics (Ferrari), polished by Newton steps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._x64 import float64
+from ..sim._coupled import check_environment, coupling_force, mode_of, theta_of
+from ..sim._params import CoupledParams
+
+__all__ = [
+    "stiffness_damping",
+    "char_poly",
+    "hurwitz",
+    "spectral_abscissa",
+    "paper_criterion",
+    "critical_theta",
+    "equilibrium",
+    "analyze_point",
+    "analyze",
+    "ANALYSIS_VARIABLES",
+]
+
+BOUNDARY_STABLE, BOUNDARY_DIVERGENCE, BOUNDARY_FLUTTER = 0, 1, 2
+
+
+def stiffness_damping(p: CoupledParams, environment: str = "none"):
+    """Entries of S and D (design.md 1), with a ``spring`` environment through the sensor.
+
+    **Returns:** ``(s11, s12, s21, s22, d1, d2)``.
+    """
+    k_env = p.K_RE if environment == "spring" else 0.0
+    d_env = p.D_RE if environment == "spring" else 0.0
+    s11 = p.K_Rp + p.K_Rf * (p.K_HR + k_env)
+    s12 = p.K_Rf * p.K_HR
+    s21 = p.K_Hf * p.K_HR
+    s22 = p.K_Hp + p.K_Hf * p.K_HR
+    return s11, s12, s21, s22, p.K_Rd + p.K_Rf * d_env, p.K_Hd
+
+
+def char_poly(s11, s12, s21, s22, d1, d2):
+    """Coefficients (a1, a2, a3, a4) of the monic characteristic quartic of A."""
+    a1 = d1 + d2
+    a2 = s11 + s22 + d1 * d2
+    a3 = d1 * s22 + d2 * s11
+    a4 = s11 * s22 - s12 * s21
+    return a1, a2, a3, a4
+
+
+def hurwitz(a1, a2, a3, a4):
+    """Routh-Hurwitz test of the monic quartic. **Returns:** ``(stable, Delta2, Delta3)``."""
+    d2 = a1 * a2 - a3
+    d3 = a3 * d2 - a1 * a1 * a4
+    stable = (a1 > 0) & (a3 > 0) & (a4 > 0) & (d2 > 0) & (d3 > 0)
+    return stable, d2, d3
+
+
+def _cubic_max_root(B, C, D):
+    """Largest real root of t^3 + B t^2 + C t + D (Cardano / trigonometric), Newton-polished."""
+    P = C - B * B / 3.0
+    Q = 2.0 * B**3 / 27.0 - B * C / 3.0 + D
+    disc = (Q / 2.0) ** 2 + (P / 3.0) ** 3
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    one = jnp.cbrt(-Q / 2.0 + sq) + jnp.cbrt(-Q / 2.0 - sq)
+    Pn = jnp.minimum(P, -1e-300)
+    arg = jnp.clip((3.0 * Q / (2.0 * Pn)) * jnp.sqrt(-3.0 / Pn), -1.0, 1.0)
+    three = 2.0 * jnp.sqrt(-Pn / 3.0) * jnp.cos(jnp.arccos(arg) / 3.0)
+    t = jnp.where(disc > 0, one, three) - B / 3.0
+    for _ in range(2):
+        f = ((t + B) * t + C) * t + D
+        fp = (3.0 * t + 2.0 * B) * t + C
+        t = jnp.where(jnp.abs(fp) > 1e-300, t - f / jnp.where(fp == 0, 1.0, fp), t)
+    return t
+
+
+def _quad_max_re(u, v):
+    """Largest real part of the roots of y^2 + u y + v."""
+    disc = u * u - 4.0 * v
+    return jnp.where(disc >= 0, (-u + jnp.sqrt(jnp.maximum(disc, 0.0))) / 2.0, -u / 2.0)
+
+
+def spectral_abscissa(a1, a2, a3, a4):
+    """max Re(lambda) over the roots of lambda^4 + a1 l^3 + a2 l^2 + a3 l + a4.
+
+    Ferrari: with lambda = y - a1/4 the depressed quartic y^4 + p y^2 + q y + r factors as
+    (y^2 - w y + p/2 + m + q/(2w)) (y^2 + w y + p/2 + m - q/(2w)), w = sqrt(2m), m the
+    largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
+    biquadratic. The quadratic factors are then refined by Newton steps on the quartic's
+    coefficients (Bairstow), which removes the resolvent's cancellation errors.
+    """
+    a, b, c, d = a1, a2, a3, a4
+    p = b - 3.0 * a * a / 8.0
+    q = c - a * b / 2.0 + a**3 / 8.0
+    r = d - a * c / 4.0 + a * a * b / 16.0 - 3.0 * a**4 / 256.0
+    m = jnp.maximum(_cubic_max_root(p, p * p / 4.0 - r, -q * q / 8.0), 0.0)
+    w = jnp.sqrt(2.0 * m)
+    tiny = w <= 1e-12 * (1.0 + jnp.abs(p))
+    ws = jnp.where(tiny, 1.0, w)
+    # Depressed factors y^2 + u_i y + v_i, then shifted back to lambda^2 + U_i lambda + V_i.
+    u1, v1 = -ws, p / 2.0 + m + q / (2.0 * ws)
+    u2, v2 = ws, p / 2.0 + m - q / (2.0 * ws)
+    # Biquadratic y^4 + p y^2 + r = (y^2 - z1)(y^2 - z2): factor as (y^2 + s y + t)(...).
+    # Handled by the general path via the real factorisation of each z below.
+    disc = p * p - 4.0 * r
+    sqd = jnp.sqrt(jnp.abs(disc))
+    # Real factor pair when disc >= 0: v = -z_i, u = 0; complex z = re +- i im: use
+    # (y^2 - 2 Re(sqrt z) y + |z|)(y^2 + 2 Re(sqrt z) y + |z|).
+    z1 = (-p + sqd) / 2.0
+    z2 = (-p - sqd) / 2.0
+    mod = jnp.sqrt(jnp.maximum(r, 0.0))
+    re_sqrt = jnp.sqrt(jnp.maximum((mod - p / 2.0) / 2.0, 0.0))  # Re sqrt(z), z = -p/2 + i..
+    bu1 = jnp.where(disc >= 0, 0.0, -2.0 * re_sqrt)
+    bv1 = jnp.where(disc >= 0, -z1, mod)
+    bu2 = jnp.where(disc >= 0, 0.0, 2.0 * re_sqrt)
+    bv2 = jnp.where(disc >= 0, -z2, mod)
+    u1, v1 = jnp.where(tiny, bu1, u1), jnp.where(tiny, bv1, v1)
+    u2, v2 = jnp.where(tiny, bu2, u2), jnp.where(tiny, bv2, v2)
+    # Shift y = lambda + a/4: y^2 + u y + v -> lambda^2 + (u + a/2) lambda + (v + u a/4 + a^2/16)
+    U1, V1 = u1 + a / 2.0, v1 + u1 * a / 4.0 + a * a / 16.0
+    U2, V2 = u2 + a / 2.0, v2 + u2 * a / 4.0 + a * a / 16.0
+    U1, V1, U2, V2 = _bairstow_polish(a, b, c, d, U1, V1, U2, V2)
+    return jnp.maximum(_quad_max_re(U1, V1), _quad_max_re(U2, V2))
+
+
+def _bairstow_polish(a, b, c, d, U1, V1, U2, V2, steps=3):
+    """Newton on (l^2 + U1 l + V1)(l^2 + U2 l + V2) = l^4 + a l^3 + b l^2 + c l + d.
+
+    Residual: (U1 + U2 - a, V1 + V2 + U1 U2 - b, U1 V2 + U2 V1 - c, V1 V2 - d); the 4x4
+    Jacobian is solved in closed form by eliminating U2 = a - U1 and V2. A step that does
+    not reduce the residual, or meets a singular Jacobian (repeated factors), is skipped.
+    """
+    def resid(U1, V1, U2, V2):
+        return (U1 + U2 - a, V1 + V2 + U1 * U2 - b, U1 * V2 + U2 * V1 - c, V1 * V2 - d)
+
+    def norm(r):
+        return sum(jnp.abs(x) for x in r)
+
+    for _ in range(steps):
+        r = resid(U1, V1, U2, V2)
+        # Jacobian rows w.r.t. (U1, V1, U2, V2).
+        J = ((1.0, 0.0, 1.0, 0.0),
+             (U2, 1.0, U1, 1.0),
+             (V2, U2, V1, U1),
+             (0.0, V2, 0.0, V1))
+        dx = _solve4(J, r)
+        nU1, nV1, nU2, nV2 = U1 - dx[0], V1 - dx[1], U2 - dx[2], V2 - dx[3]
+        ok = jnp.isfinite(nU1) & jnp.isfinite(nV1) & jnp.isfinite(nU2) & jnp.isfinite(nV2)
+        ok = ok & (norm(resid(nU1, nV1, nU2, nV2)) < norm(r))
+        U1, V1 = jnp.where(ok, nU1, U1), jnp.where(ok, nV1, V1)
+        U2, V2 = jnp.where(ok, nU2, U2), jnp.where(ok, nV2, V2)
+    return U1, V1, U2, V2
+
+
+def _solve4(J, r):
+    """Solve a 4x4 system elementwise by Gaussian elimination with partial pivoting-free
+    Cramer-free elimination (entries are arrays; a singular pivot yields non-finite values,
+    which the caller rejects)."""
+    M = [[jnp.asarray(J[i][j], dtype=r[0].dtype) + 0.0 * r[0] for j in range(4)] + [r[i]]
+         for i in range(4)]
+    n = 4
+    for k in range(n):
+        # Swap in the row with the largest pivot magnitude (elementwise select).
+        for i in range(k + 1, n):
+            swap = jnp.abs(M[i][k]) > jnp.abs(M[k][k])
+            for j in range(k, n + 1):
+                mk, mi = M[k][j], M[i][j]
+                M[k][j] = jnp.where(swap, mi, mk)
+                M[i][j] = jnp.where(swap, mk, mi)
+        piv = M[k][k]
+        for i in range(k + 1, n):
+            f = M[i][k] / piv
+            for j in range(k, n + 1):
+                M[i][j] = M[i][j] - f * M[k][j]
+    x = [None] * n
+    for i in reversed(range(n)):
+        s = M[i][n]
+        for j in range(i + 1, n):
+            s = s - M[i][j] * x[j]
+        x[i] = s / M[i][i]
+    return x
+
+
+def paper_criterion(p: CoupledParams, environment: str = "none"):
+    """The paper's "S negative definite" determinant test, Z23 eq. 26 with design.md's sign.
+
+    K_Rp K_Hp + (K_Rp K_Hf + K_Hp K_Rf) K_HR > 0 (plus the spring environment's term).
+    Necessary for stability, not sufficient (design.md 1.3).
+    """
+    s11, s12, s21, s22, _, _ = stiffness_damping(p, environment)
+    return s11 * s22 - s12 * s21 > 0
+
+
+def critical_theta(K_Hp, K_Hf, K_HR):
+    """Mode IV's critical switch angle, Z23 eq. 27: pi - atan(K_Hp K_HR / (K_Hp + K_Hf K_HR)).
+
+    det S > 0 at fixed K_nor > 0 exactly for theta < theta_c (theta in [0, pi]).
+    """
+    return math.pi - jnp.arctan(K_Hp * K_HR / (K_Hp + K_Hf * K_HR))
+
+
+def equilibrium(p: CoupledParams, environment: str = "none"):
+    """Rest point of S [x_R; x_H] = [K_Rp x_Rr + K_Rf K_RE x_Er; K_Hp x_Hr] (Z23 eqs. 28-30).
+
+    **Returns:** ``(x_R, x_H, F, exists)``; F = -K_HR (x_R + x_H). Where S is singular
+    (|det S| below 1e-12 of its scale) the values are NaN and ``exists`` is False. Stability
+    is not checked here; :func:`analyze_point` also blanks unstable points.
+    """
+    s11, s12, s21, s22, _, _ = stiffness_damping(p, environment)
+    k_env = p.K_RE if environment == "spring" else 0.0
+    b1 = p.K_Rp * p.x_Rr + p.K_Rf * k_env * p.x_Er
+    b2 = p.K_Hp * p.x_Hr
+    det = s11 * s22 - s12 * s21
+    scale = jnp.abs(s11 * s22) + jnp.abs(s12 * s21) + 1e-300
+    exists = jnp.abs(det) > 1e-12 * scale
+    safe = jnp.where(exists, det, 1.0)
+    x_R = jnp.where(exists, (b1 * s22 - s12 * b2) / safe, jnp.nan)
+    x_H = jnp.where(exists, (s11 * b2 - s21 * b1) / safe, jnp.nan)
+    return x_R, x_H, coupling_force(x_R, x_H, p.K_HR), exists
+
+
+ANALYSIS_VARIABLES = {
+    "mode": ("", "mode label 1-4 derived from theta = atan2(K_Rp, K_Rf); 0 undefined"),
+    "theta": ("rad", "switch angle atan2(K_Rp, K_Rf)"),
+    "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz)"),
+    "spectral_abscissa": ("1/s", "max Re(lambda) of A"),
+    "criterion_stable": ("", "the paper's criterion det S > 0 (Z23 eq. 26)"),
+    "boundary": ("", "0 stable, 1 divergence (det S <= 0), 2 flutter (det S > 0, unstable)"),
+    "hurwitz_delta3": ("", "Hurwitz determinant Delta3 (flutter boundary at 0)"),
+    "det_S": ("", "det S (divergence boundary at 0)"),
+    "x_R_eq": ("m", "robot equilibrium position (NaN: none, or unstable)"),
+    "x_H_eq": ("m", "hand equilibrium position (NaN: none, or unstable)"),
+    "force_eq": ("N", "equilibrium coupling force F = -K_HR (x_R + x_H) (NaN: none)"),
+    "eq_exists": ("", "a stable equilibrium exists"),
+}
+
+
+def analyze_point(p: CoupledParams, environment: str = "none") -> dict:
+    """All analysis variables of :data:`ANALYSIS_VARIABLES` for one point (or elementwise).
+
+    Pure and elementwise: works on scalars, on broadcast arrays and under ``jax.vmap``.
+    """
+    s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
+    a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)
+    stable, _, delta3 = hurwitz(a1, a2, a3, a4)
+    crit = a4 > 0
+    x_R, x_H, F, exists = equilibrium(p, environment)
+    ok = exists & stable
+    nan = jnp.nan
+    return {
+        "mode": mode_of(p.K_Rp, p.K_Rf, p.eps),
+        "theta": theta_of(p.K_Rp, p.K_Rf),
+        "stable": stable,
+        "spectral_abscissa": spectral_abscissa(a1, a2, a3, a4),
+        "criterion_stable": crit,
+        "boundary": jnp.where(stable, BOUNDARY_STABLE,
+                              jnp.where(crit, BOUNDARY_FLUTTER, BOUNDARY_DIVERGENCE)
+                              ).astype(jnp.int8),
+        "hurwitz_delta3": delta3,
+        "det_S": a4,
+        "x_R_eq": jnp.where(ok, x_R, nan),
+        "x_H_eq": jnp.where(ok, x_H, nan),
+        "force_eq": jnp.where(ok, F, nan),
+        "eq_exists": ok,
+    }
+
+
+_analyze_jit = jax.jit(jax.vmap(analyze_point, in_axes=(0, None)), static_argnums=1)
+
+
+@float64
+def analyze(p: CoupledParams, environment: str = "none") -> dict[str, np.ndarray]:
+    """Batched analysis (``jit`` + ``vmap``, float64) over the broadcast shape of `p`.
+
+    **Arguments:**
+
+    - `p`: parameters whose leaves are scalars or arrays of broadcastable shapes.
+    - `environment`: ``"none"``, ``"spring"`` (included in A) or ``"wall"`` (out of contact).
+
+    **Returns:** a dict of numpy arrays of the broadcast shape, keys as
+    :data:`ANALYSIS_VARIABLES`.
+    """
+    check_environment(environment)
+    leaves = {k: np.asarray(v, dtype=np.float64) for k, v in p.as_dict().items()}
+    shape = np.broadcast_shapes(*(v.shape for v in leaves.values()))
+    flat = CoupledParams(**{k: jnp.asarray(np.broadcast_to(v, shape).ravel())
+                            for k, v in leaves.items()})
+    out = _analyze_jit(flat, environment)
+    return {k: np.asarray(v).reshape(shape) for k, v in out.items()}

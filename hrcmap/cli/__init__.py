@@ -1,0 +1,49 @@
+"""The ``hrcmap`` command line: a thin layer over the package's public API.
+
+click was chosen for the CLI (composable groups, usage errors already exit with 2, and
+``CliRunner`` for in-process tests); tqdm for progress bars (no dependencies, degrades to
+plain lines when stderr is not a terminal). Every :class:`hrcmap.InputError` raised below
+becomes one line on stderr and exit code 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from .._errors import InputError
+
+__all__ = ["cli", "main"]
+
+#: Sub-command modules; each defines a click object named ``command``.
+_COMMAND_MODULES = ["sweep", "plot", "params", "demo"]
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            click.echo(f"error: {exc.field}: {exc.message}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="hrcmap")
+def cli():
+    """hrcmap: stability, force and certificate maps of human-robot impedance control."""
+
+
+for _name in _COMMAND_MODULES:
+    cli.add_command(importlib.import_module(f"{__name__}.{_name}").command)
+
+
+def main(argv=None):
+    """Console-script entry point."""
+    try:
+        cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        click.echo("interrupted; rerun with --resume to finish", err=True)
+        sys.exit(130)

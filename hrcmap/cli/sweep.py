@@ -1,0 +1,48 @@
+"""``hrcmap sweep``: run or resume a parameter sweep into a run directory."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import click
+
+from .._errors import InputError
+
+__all__ = ["command"]
+
+
+@click.command("sweep")
+@click.argument("config", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--example", help="a built-in config instead of CONFIG (zhao2023-fig4, ...)")
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="run directory (new or empty; with --resume, the run to continue)")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+              help="override a config value, e.g. K_Hd=40 or sweep.K_Rp.num=11")
+@click.option("--resume", is_flag=True, help="finish an interrupted run (same config)")
+@click.option("--chunk-points", type=int, default=None, help="points per chunk (memory)")
+@click.option("--executor", default="local", show_default=True, help="local or dask")
+@click.option("--scheduler", default=None, help="Dask scheduler address (executor dask)")
+@click.option("--quiet", is_flag=True, help="no progress bar")
+@click.option("--max-chunks", type=int, default=None, hidden=True)
+def command(config, example, out, sets, resume, chunk_points, executor, scheduler, quiet,
+            max_chunks):
+    """Sweep the parameters of CONFIG.toml over their grid and store the maps.
+
+    Writes RUN_DIR/sweep.zarr (an xarray Dataset, dimensions named after the swept
+    parameters) and RUN_DIR/manifest.json. Interrupt at any time; --resume computes only
+    the chunks that are missing.
+    """
+    from ..sweeps import example_text, load_config, parse_config, run_sweep
+    from ..sweeps._config import apply_set
+
+    if (config is None) == (example is None):
+        raise InputError("CONFIG", "give a CONFIG.toml file or --example NAME (not both)")
+    if example is not None:
+        cfg = parse_config(apply_set(tomllib.loads(example_text(example)), sets))
+    else:
+        cfg = load_config(config, sets)
+    ds = run_sweep(cfg, out, resume=resume, chunk_points=chunk_points, executor=executor,
+                   scheduler=scheduler, progress=not quiet, max_chunks=max_chunks)
+    click.echo(f"wrote {Path(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
+               f"({', '.join(cfg.dims)}), {len(ds.data_vars)} variables")

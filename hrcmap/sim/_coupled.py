@@ -1,0 +1,160 @@
+"""The coupled robot-human-environment model of one axis (design.md section 1).
+
+The sign convention lives here and nowhere else: the coupling force on the robot is
+
+    F = -K_HR (x_R + x_H)                                   (design.md 1, Z23 eq. 4 read
+                                                              with K_HR -> -K_HR)
+
+so that drag-and-drop (Mode II) moves along the applied force. Every other module calls
+:func:`coupling_force` or :func:`system_matrices`.
+
+State X = [x_R, x_H, v_R, v_H] (v = time derivative), reference X_r = [x_Rr, x_Hr].
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from .._x64 import float64
+from ._params import ENVIRONMENTS, CoupledParams
+
+__all__ = [
+    "coupling_force",
+    "environment_force",
+    "accelerations",
+    "system_matrices",
+    "system_matrices_axes",
+    "mode_of",
+    "theta_of",
+    "MODE_NAMES",
+    "check_environment",
+]
+
+MODE_NAMES = {0: "undefined", 1: "I position", 2: "II drag-and-drop",
+              3: "III positive impedance", 4: "IV negative impedance"}
+
+
+def check_environment(environment: str) -> str:
+    if environment not in ENVIRONMENTS:
+        raise InputError("model.environment", f"unknown environment '{environment}'; "
+                                              f"choose one of {', '.join(ENVIRONMENTS)}")
+    return environment
+
+
+def coupling_force(x_R, x_H, K_HR):
+    """Force of the hand-robot coupling on the robot, F = -K_HR (x_R + x_H) (design.md 1).
+
+    x_H is measured opposite to x_R, so x_R + x_H is the coupling's stretch. The same F
+    acts on the hand in the hand's own coordinate.
+    """
+    return -K_HR * (x_R + x_H)
+
+
+def environment_force(x_R, v_R, p: CoupledParams, environment: str):
+    """Force of the environment on the robot (Z23 eqs. 15-16).
+
+    ``"none"``: 0. ``"spring"``: bilateral, -K_RE (x_R - x_Er) - D_RE v_R. ``"wall"``: a
+    unilateral surface at x_Er on the positive side: it pushes back while penetrated and
+    never pulls (the damper acts only in contact, and the total never pulls).
+    """
+    if environment == "none":
+        return jnp.zeros_like(x_R)
+    spring = -p.K_RE * (x_R - p.x_Er) - p.D_RE * v_R
+    if environment == "spring":
+        return spring
+    contact = x_R > p.x_Er
+    return jnp.where(contact, jnp.minimum(spring, 0.0), 0.0)
+
+
+def accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p: CoupledParams,
+                  environment: str):
+    """Right-hand side of Z23 eqs. 2-3 with the sign convention above.
+
+    ``K_Rp, K_Rf`` are passed explicitly because a switched controller varies them in
+    time (K_Rp = K_nor sin theta, K_Rf = K_nor cos theta). The force sensor on the robot
+    measures the sum of the hand's and the environment's forces (design.md 1.4); the hand
+    feels only the coupling.
+
+    **Returns:** ``(a_R, a_H, F, F_E)``.
+    """
+    F = coupling_force(x_R, x_H, p.K_HR)
+    F_E = environment_force(x_R, v_R, p, environment)
+    a_R = -K_Rp * (x_R - x_Rr) - p.K_Rd * v_R + K_Rf * (F + F_E)
+    a_H = -p.K_Hp * (x_H - x_Hr) - p.K_Hd * v_H + p.K_Hf * F
+    return a_R, a_H, F, F_E
+
+
+def system_matrices(p: CoupledParams, environment: str = "none"):
+    """(A, E) of the linear model Xdot = A X + E X_r + e for one point (design.md 1).
+
+    A = [[0, I], [-S, -D]] with S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR],
+    [K_Hf K_HR, K_Hp + K_Hf K_HR]] and D = diag(K_Rd + K_Rf D_RE, K_Hd); the ``spring``
+    environment adds its stiffness and damping through the force sensor. ``"wall"`` is
+    analysed out of contact (it is not linear), like ``"none"``.
+
+    **Returns:** ``(A, E, e)`` as float64 numpy arrays, shapes (4, 4), (4, 2), (4,);
+    ``e`` is the constant input of the environment's rest position.
+    """
+    check_environment(environment)
+    g = {k: float(np.asarray(v)) for k, v in p.as_dict().items()}
+    k_env = g["K_RE"] if environment == "spring" else 0.0
+    d_env = g["D_RE"] if environment == "spring" else 0.0
+    S = np.array([[g["K_Rp"] + g["K_Rf"] * (g["K_HR"] + k_env), g["K_Rf"] * g["K_HR"]],
+                  [g["K_Hf"] * g["K_HR"], g["K_Hp"] + g["K_Hf"] * g["K_HR"]]])
+    D = np.diag([g["K_Rd"] + g["K_Rf"] * d_env, g["K_Hd"]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-S, -D]])
+    E = np.array([[0.0, 0.0], [0.0, 0.0], [g["K_Rp"], 0.0], [0.0, g["K_Hp"]]])
+    e = np.array([0.0, 0.0, g["K_Rf"] * k_env * g["x_Er"], 0.0])
+    return A, E, e
+
+
+@float64
+def system_matrices_axes(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR):
+    """A and E for n coupled Cartesian axes (n = 1..6), state [x_R, x_H, v_R, v_H] (4n).
+
+    Gains are per axis (diagonal, shape (n,) or scalars); the coupling stiffness K_HR may
+    be a scalar, a vector (diagonal) or a full symmetric (n, n) matrix, so the axes couple
+    through the hand only. The force on the robot is F = -K_HR (x_R + x_H).
+
+    **Returns:** ``(A, E)`` as jax arrays, shapes (4n, 4n), (4n, 2n).
+    """
+    K_HR = jnp.asarray(K_HR, dtype=float)
+    gains = [jnp.atleast_1d(jnp.asarray(g, dtype=float)) for g in
+             (K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf)]
+    n = max([g.shape[0] for g in gains] + [K_HR.shape[0] if K_HR.ndim else 1])
+    if not 1 <= n <= 6:
+        raise InputError("axes", f"between 1 and 6 axes are supported, got {n}")
+    K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf = (jnp.broadcast_to(g, (n,)) for g in gains)
+    KHR = jnp.diag(jnp.broadcast_to(K_HR, (n,))) if K_HR.ndim < 2 else K_HR
+    Z = jnp.zeros((n, n))
+    S = jnp.block([[jnp.diag(K_Rp) + jnp.diag(K_Rf) @ KHR, jnp.diag(K_Rf) @ KHR],
+                   [jnp.diag(K_Hf) @ KHR, jnp.diag(K_Hp) + jnp.diag(K_Hf) @ KHR]])
+    D = jnp.block([[jnp.diag(K_Rd), Z], [Z, jnp.diag(K_Hd)]])
+    A = jnp.block([[jnp.zeros((2 * n, 2 * n)), jnp.eye(2 * n)], [-S, -D]])
+    E = jnp.block([[Z, Z], [Z, Z], [jnp.diag(K_Rp), Z], [Z, jnp.diag(K_Hp)]])
+    return A, E
+
+
+def theta_of(K_Rp, K_Rf):
+    """The switch angle of a gain pair, theta = atan2(K_Rp, K_Rf) in [0, pi] (Z23 eq. 6)."""
+    # abs() maps a signed zero K_Rp = -0.0 onto +0.0 so that theta stays in [0, pi].
+    return jnp.arctan2(jnp.abs(K_Rp), K_Rf)
+
+
+def mode_of(K_Rp, K_Rf, eps):
+    """Mode label 1-4 of a gain pair by its switch angle (design.md 1.1); 0 if undefined.
+
+    Bands: II [0, eps), III [eps, pi/2 - eps), I [pi/2 - eps, pi/2), IV [pi/2, pi). The
+    I/IV seam theta = pi/2 (K_Rf = 0 exactly) is Mode IV's closed lower end, as the
+    paper's table lists it. K_Rp = K_Rf = 0 and theta = pi (K_Rp = 0, K_Rf < 0) are in
+    no band: label 0.
+    """
+    th = theta_of(K_Rp, K_Rf)
+    half = math.pi / 2
+    mode = jnp.where(th < eps, 2, jnp.where(th < half - eps, 3, jnp.where(th < half, 1, 4)))
+    undefined = ((K_Rp == 0) & (K_Rf == 0)) | (th >= math.pi)
+    return jnp.where(undefined, 0, mode).astype(jnp.int8)

@@ -1,0 +1,287 @@
+"""Batched fixed-step simulation of the coupled model (design.md 1, 1.4, 1.5).
+
+Two integrators, both float64, one ``lax.scan`` over time, ``vmap`` over points:
+
+- ``"exact"``: zero-order-hold-exact discretisation of a linear time-invariant segment.
+  The autonomous augmented state z = [X, x_r, v_r, 1] (references that ramp linearly in
+  time, the environment's constant term) gives z(t + dt) = expm(M dt) z(t) exactly, so
+  ramps are exact too. expm is a scaled-and-squared Taylor series per point (cheap next
+  to the steps); the step stores Phi - I (increment form) to keep Phi ~ I from rounding.
+- ``"rk4"``: classical Runge-Kutta for anything nonlinear (the unilateral wall) or
+  switched (the supervisor of :mod:`hrcmap.sim._switching` decides at step starts; the
+  fuzzy ramp theta(t) is evaluated at the RK4 stage times).
+
+``"auto"`` picks ``exact`` for linear unswitched runs and ``rk4`` otherwise.
+
+A state component beyond ``diverge_bound`` or non-finite marks the point ``diverged``: its
+state is frozen from then on, so nothing overflows; that is a result, never an error.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from .._x64 import float64
+from ._coupled import accelerations, check_environment, coupling_force, environment_force
+from ._params import CoupledParams, SwitchRules
+from ._switching import initial_state, reference, supervise, theta_at
+
+__all__ = ["simulate", "INTEGRATORS", "SIM_VARIABLES", "TRAJECTORY_VARIABLES", "step_count"]
+
+INTEGRATORS = ("auto", "exact", "rk4")
+
+SIM_VARIABLES = {
+    "force_peak": ("N", "largest |F| over all integration steps (before divergence)"),
+    "force_final": ("N", "coupling force F at t = duration (NaN if diverged)"),
+    "x_R_final": ("m", "robot position at t = duration (NaN if diverged)"),
+    "settling_time": ("s", "time after which x_R stays within 2 % of its largest deviation "
+                           "from the final value, on the stored samples (NaN if diverged)"),
+    "switches": ("", "number of mode changes made by the supervisor"),
+    "diverged": ("", "a state component left diverge_bound or became non-finite"),
+    "t_diverged": ("s", "time divergence was detected (NaN if never)"),
+}
+
+TRAJECTORY_VARIABLES = ("x_R", "x_H", "v_R", "v_H", "F", "F_E", "theta", "mode", "x_Rr_t")
+
+
+def step_count(duration: float, dt: float) -> int:
+    """Number of steps of size `dt` in `duration`, refusing a non-integer ratio."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError("simulate.duration", "must be a positive finite number of seconds")
+    if not (math.isfinite(dt) and dt > 0):
+        raise InputError("simulate.dt", "must be a positive finite number of seconds")
+    n = round(duration / dt)
+    if n < 1 or abs(n * dt - duration) > 1e-9 * max(duration, 1.0):
+        raise InputError("simulate.dt", f"duration {duration:g} s is not a whole number of "
+                                        f"steps of {dt:g} s; choose dt dividing it")
+    return int(n)
+
+
+def _expm_taylor(M, order=14, max_squarings=30):
+    """expm of one small matrix: Taylor series on M / 2^s, then s squarings (s per point)."""
+    nrm = jnp.max(jnp.sum(jnp.abs(M), axis=0))
+    s = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(nrm, 1e-300) / 0.25)), 0, max_squarings)
+    Ms = M / (2.0**s)
+    # Horner form of sum_k Ms^k / k!, less the identity (increment form).
+    acc = Ms / order
+    for k in range(order - 1, 0, -1):
+        acc = Ms / k + Ms @ acc / k
+    # (I + E)^2 - I = 2E + E^2: square in increment form.
+    def body(i, E):
+        return jnp.where(i < s, 2.0 * E + E @ E, E)
+    return jax.lax.fori_loop(0, max_squarings, body, acc)
+
+
+def _augmented(p: CoupledParams, environment: str):
+    """M (9x9) of z = [x_R, x_H, v_R, v_H, x_Rr, x_Hr, v_Rr, v_Hr, 1], zdot = M z."""
+    k_env = p.K_RE if environment == "spring" else 0.0
+    d_env = p.D_RE if environment == "spring" else 0.0
+    s11 = p.K_Rp + p.K_Rf * (p.K_HR + k_env)
+    s12 = p.K_Rf * p.K_HR
+    s21 = p.K_Hf * p.K_HR
+    s22 = p.K_Hp + p.K_Hf * p.K_HR
+    z = jnp.zeros_like(s11)
+    one = z + 1.0
+    rows = [
+        [z, z, one, z, z, z, z, z, z],
+        [z, z, z, one, z, z, z, z, z],
+        [-s11, -s12, -(p.K_Rd + p.K_Rf * d_env), z, p.K_Rp, z, z, z, p.K_Rf * k_env * p.x_Er],
+        [-s21, -s22, z, -p.K_Hd, z, p.K_Hp, z, z, z],
+        [z, z, z, z, z, z, one, z, z],
+        [z, z, z, z, z, z, z, one, z],
+        [z] * 9, [z] * 9, [z] * 9,
+    ]
+    return jnp.stack([jnp.stack(r) for r in rows])
+
+
+def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, integrator,
+                    switched, dt, n_steps, decimate):
+    """One point: scan over n_steps // decimate stored samples of `decimate` steps each."""
+    bound = rules.diverge_bound
+    x_Rr0, x_Hr0 = p.x_Rr, p.x_Hr
+
+    if integrator == "exact":
+        G = _expm_taylor(_augmented(p, environment) * dt)[:4, :]
+        # References ramp linearly, so their contribution over a step is c + d t.
+        zr = (x_Rr0, x_Hr0, p.v_Rr, p.v_Hr, 1.0)
+        c = [sum(G[i, 4 + j] * zr[j] for j in range(5)) for i in range(4)]
+        d = [G[i, 4] * p.v_Rr + G[i, 5] * p.v_Hr for i in range(4)]
+
+    def refs(t, sup):
+        x_Rr = reference(sup, t, x_Rr0, p.v_Rr, rules) if switched else x_Rr0 + p.v_Rr * t
+        return x_Rr, x_Hr0 + p.v_Hr * t
+
+    def gains(t, sup):
+        if not switched:
+            return p.K_Rp, p.K_Rf
+        th = theta_at(sup, t, rules)
+        return rules.K_nor_switch * jnp.sin(th), rules.K_nor_switch * jnp.cos(th)
+
+    def f(t, X, sup):
+        x_R, x_H, v_R, v_H = X
+        x_Rr, x_Hr = refs(t, sup)
+        K_Rp, K_Rf = gains(t, sup)
+        a_R, a_H, _, _ = accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p,
+                                       environment)
+        return (v_R, v_H, a_R, a_H)
+
+    def step(t, X, sup):
+        if integrator == "exact":
+            return tuple(X[i] + (G[i, 0] * X[0] + G[i, 1] * X[1] + G[i, 2] * X[2]
+                                 + G[i, 3] * X[3] + c[i] + d[i] * t) for i in range(4))
+        k1 = f(t, X, sup)
+        k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), sup)
+        k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), sup)
+        k4 = f(t + dt, tuple(x + dt * k for x, k in zip(X, k3, strict=True)), sup)
+        return tuple(x + dt / 6 * (a + 2 * b + 2 * c + d)
+                     for x, a, b, c, d in zip(X, k1, k2, k3, k4, strict=True))
+
+    def forces(X):
+        F = coupling_force(X[0], X[1], p.K_HR)
+        F_E = environment_force(X[0], X[2], p, environment)
+        return F, F_E
+
+    def inner(k, carry):
+        X, sup, peak, div, t_div = carry
+        t = k * dt
+        if switched:
+            F, F_E = forces(X)
+            sup = supervise(sup, t, X[0], F + F_E, F_E, rules)
+        Xn = step(t, X, sup)
+        # |x| <= bound is False for NaN and infinities too.
+        ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
+        newly = (~div) & (~ok)
+        div = div | newly
+        X = tuple(jnp.where(div, x, xn) for x, xn in zip(X, Xn, strict=True))
+        t_div = jnp.where(newly, t + dt, t_div)
+        Fn = coupling_force(X[0], X[1], p.K_HR)
+        peak = jnp.where(div, peak, jnp.maximum(peak, jnp.abs(Fn)))
+        return X, sup, peak, div, t_div
+
+    def outer(carry, j):
+        carry = jax.lax.fori_loop(j * decimate, (j + 1) * decimate, inner, carry)
+        X, sup, *_ = carry
+        t = (j + 1) * decimate * dt
+        F, F_E = forces(X)
+        th = theta_at(sup, t, rules) if switched else jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf)
+        x_Rr_t, _ = refs(t, sup)
+        rec = (*X, F, F_E, th, sup[0], x_Rr_t)
+        return carry, rec
+
+    X0 = tuple(X0)
+    sup0 = initial_state(rules)
+    F0, _ = forces(X0)
+    carry0 = (X0, sup0, jnp.abs(F0), jnp.asarray(False), jnp.asarray(jnp.nan))
+    n_out = n_steps // decimate
+    (X, sup, peak, div, t_div), rec = jax.lax.scan(outer, carry0, jnp.arange(n_out))
+    F_fin, _ = forces(X)
+    # Settling on the stored samples, relative to the final value.
+    xs = jnp.concatenate([jnp.reshape(X0[0], (1,)), rec[0]])
+    dev = jnp.abs(xs - X[0])
+    band = 0.02 * jnp.max(dev)
+    times = jnp.arange(n_out + 1) * (decimate * dt)
+    outside = dev > band
+    last = jnp.max(jnp.where(outside, jnp.arange(n_out + 1), -1))
+    settle = jnp.where(last < 0, 0.0, times[jnp.minimum(last + 1, n_out)])
+    nan = jnp.nan
+    out = {
+        "force_peak": peak,
+        "force_final": jnp.where(div, nan, F_fin),
+        "x_R_final": jnp.where(div, nan, X[0]),
+        "settling_time": jnp.where(div, nan, settle),
+        "switches": sup[-1],
+        "diverged": div,
+        "t_diverged": t_div,
+    }
+    traj = dict(zip(TRAJECTORY_VARIABLES, rec, strict=True))
+    return out, traj
+
+
+@functools.partial(jax.jit, static_argnames=("environment", "integrator", "switched", "dt",
+                                             "n_steps", "decimate", "trajectory"))
+def _simulate_batch(p, rules, X0, *, environment, integrator, switched, dt, n_steps, decimate,
+                    trajectory):
+    fn = functools.partial(_simulate_point, environment=environment, integrator=integrator,
+                           switched=switched, dt=dt, n_steps=n_steps, decimate=decimate)
+    out, traj = jax.vmap(fn)(p, rules, X0)
+    return (out, traj) if trajectory else (out, None)
+
+
+def _default_decimate(n_steps: int, target: int = 500) -> int:
+    """Largest divisor of n_steps giving at least `target` stored samples (or every step)."""
+    if n_steps <= target:
+        return 1
+    best = 1
+    for d in range(1, n_steps // target + 1):
+        if n_steps % d == 0:
+            best = d
+    return best
+
+
+@float64
+def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: float,
+             dt: float, environment: str = "none", integrator: str = "auto",
+             switched: bool = False, decimate: int | None = None, trajectory: bool = False,
+             X0=None):
+    """Simulate a batch of points of the coupled model from X0 (default rest at 0).
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or broadcastable array leaves.
+    - `rules`: :class:`SwitchRules` (only used with ``switched=True``; defaults otherwise);
+      also carries ``diverge_bound``.
+    - `duration`, `dt`: span and fixed step in seconds; `duration` must be whole steps.
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"`` (design.md 1.4).
+    - `integrator`: ``"auto"``, ``"exact"`` (linear, unswitched only) or ``"rk4"``.
+    - `switched`: run the supervisor of design.md 1.5 (theta from the rules, not K_Rp/K_Rf).
+    - `decimate`: steps between stored samples (must divide the step count); default keeps
+      at least 500 samples.
+    - `trajectory`: also return the stored samples.
+    - `X0`: initial state [x_R, x_H, v_R, v_H], broadcastable to the batch.
+
+    **Returns:** ``(outputs, trajectory)``: dicts of numpy arrays; outputs keyed as
+    :data:`SIM_VARIABLES` with the batch shape, trajectory (or None) keyed as
+    :data:`TRAJECTORY_VARIABLES` with shape batch + (samples,) and a ``"t"`` entry.
+    """
+    check_environment(environment)
+    if integrator not in INTEGRATORS:
+        raise InputError("simulate.integrator", f"unknown integrator '{integrator}'; choose "
+                                                f"one of {', '.join(INTEGRATORS)}")
+    linear = environment != "wall" and not switched
+    if integrator == "auto":
+        integrator = "exact" if linear else "rk4"
+    if integrator == "exact" and not linear:
+        raise InputError("simulate.integrator", "'exact' needs a linear unswitched model; use "
+                                                "'rk4' with a wall or with switching")
+    n_steps = step_count(float(duration), float(dt))
+    if decimate is None:
+        decimate = _default_decimate(n_steps)
+    if decimate < 1 or n_steps % decimate:
+        raise InputError("simulate.decimate", f"must be a positive divisor of the step count "
+                                              f"{n_steps}")
+    rules = SwitchRules.create() if rules is None else rules
+    leaves = {**{f"p.{k}": v for k, v in p.as_dict().items()},
+              **{f"r.{k}": v for k, v in rules.as_dict().items()}}
+    leaves = {k: np.asarray(v, dtype=np.float64) for k, v in leaves.items()}
+    X0 = np.zeros(4) if X0 is None else np.asarray(X0, dtype=np.float64)
+    shape = np.broadcast_shapes(*(v.shape for v in leaves.values()), X0.shape[:-1])
+    n = int(np.prod(shape))
+    flat = {k: jnp.asarray(np.broadcast_to(v, shape).reshape(n)) for k, v in leaves.items()}
+    pb = CoupledParams(**{k[2:]: v for k, v in flat.items() if k.startswith("p.")})
+    rb = SwitchRules(**{k[2:]: v for k, v in flat.items() if k.startswith("r.")})
+    X0b = jnp.asarray(np.broadcast_to(X0, shape + (4,)).reshape(n, 4))
+    out, traj = _simulate_batch(pb, rb, X0b, environment=environment, integrator=integrator,
+                                switched=bool(switched), dt=float(dt), n_steps=n_steps,
+                                decimate=int(decimate), trajectory=bool(trajectory))
+    out = {k: np.asarray(v).reshape(shape) for k, v in out.items()}
+    if traj is not None:
+        samples = n_steps // decimate
+        traj = {k: np.asarray(v).reshape(shape + (samples,)) for k, v in traj.items()}
+        traj["t"] = np.arange(1, samples + 1) * decimate * float(dt)
+    return out, traj

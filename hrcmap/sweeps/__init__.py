@@ -1,0 +1,19 @@
+"""Sweeps: grids over any parameter, chunked execution, Zarr storage, resume.
+
+Public API:
+
+- :func:`load_config`, :func:`parse_config`, :class:`SweepConfig`, :func:`example_text`.
+- :func:`run_sweep`: run or resume a sweep into a run directory (local or Dask).
+- :func:`open_run`: the stored dataset of a run (xarray, lazily loaded).
+- :data:`KINDS`: the model kinds a sweep can run.
+"""
+
+from ._config import EXAMPLES, SweepConfig, apply_set, example_text, load_config, parse_config
+from ._kinds import KINDS
+from ._run import ChunkPlan, plan_chunks, run_chunk, run_sweep
+from ._zarr import open_store as open_run
+
+__all__ = [
+    "EXAMPLES", "SweepConfig", "apply_set", "example_text", "load_config", "parse_config",
+    "KINDS", "ChunkPlan", "plan_chunks", "run_chunk", "run_sweep", "open_run",
+]

@@ -1,0 +1,129 @@
+"""Model kinds a sweep can run: their parameters, output variables and chunk evaluator.
+
+A kind turns flat per-point parameter arrays (one entry per grid point) into flat output
+arrays. It is a pure function of its inputs, so a chunk gives the same numbers wherever
+and whenever it runs: the basis of resume and of distributed execution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .._errors import InputError
+from ..analysis._stability import ANALYSIS_VARIABLES, analyze
+from ..sim._params import (
+    MODEL_FIELDS,
+    PARAMETERS,
+    POLAR,
+    SWITCH_FIELDS,
+    CoupledParams,
+    SwitchRules,
+    resolve_gains,
+    validate_values,
+)
+from ..sim._scenarios import SCENARIOS
+from ..sim._simulate import SIM_VARIABLES, simulate
+
+__all__ = ["KindSpec", "KINDS"]
+
+_BOOL = {"stable", "criterion_stable", "eq_exists", "diverged"}
+_INT = {"mode": "int8", "boundary": "int8", "switches": "int32"}
+
+
+@dataclasses.dataclass(frozen=True)
+class KindSpec:
+    """What the sweep engine needs to know about one model kind."""
+
+    name: str
+    parameters: dict[str, Any]
+    validate: Callable[[dict, dict], None]
+    variables: Callable[[Any], dict[str, tuple[str, str, str]]]  # name -> (dtype, unit, doc)
+    evaluate: Callable[[dict[str, np.ndarray], Any], dict[str, np.ndarray]]
+    chunk_points: Callable[[Any], int]
+
+
+def _dtype(name: str) -> str:
+    if name in _BOOL:
+        return "bool"
+    return _INT.get(name, "float64")
+
+
+def _coupled_validate(fixed: dict, axes: dict) -> None:
+    validate_values(fixed, prefix="model")
+    for name, values in axes.items():
+        validate_values({name: values}, prefix=f"sweep.{name}")
+    names = set(fixed) | set(axes)
+    polar = names & set(POLAR)
+    cart = names & {"K_Rp", "K_Rf"}
+    if polar and cart:
+        raise InputError(f"sweep.{sorted(polar)[0]}" if polar & set(axes)
+                         else f"model.{sorted(polar)[0]}",
+                         f"K_nor/theta_mod derive K_Rp and K_Rf; do not also give "
+                         f"{', '.join(sorted(cart))}")
+
+
+def _coupled_variables(cfg) -> dict[str, tuple[str, str, str]]:
+    out = {k: (_dtype(k), u, d) for k, (u, d) in ANALYSIS_VARIABLES.items()}
+    if {"K_nor", "theta_mod"} & (set(cfg.axes) | set(cfg.fixed)):
+        out["K_Rp"] = ("float64", PARAMETERS["K_Rp"].unit, "K_Rp = K_nor sin(theta_mod)")
+        out["K_Rf"] = ("float64", PARAMETERS["K_Rf"].unit, "K_Rf = K_nor cos(theta_mod)")
+    if cfg.simulate is not None:
+        out.update({k: (_dtype(k), u, d) for k, (u, d) in SIM_VARIABLES.items()})
+    return out
+
+
+def point_values(cfg, swept: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], Any]:
+    """Every parameter's per-point value: registry defaults < scenario < [model] < sweep."""
+    scen = SCENARIOS[cfg.simulate["scenario"]] if cfg.simulate else None
+    values: dict[str, Any] = {n: s.default for n, s in PARAMETERS.items()}
+    if scen is not None:
+        values.update(scen.values)
+    values.update(cfg.fixed)
+    values.update(swept)
+    for cart in ("K_Rp", "K_Rf"):
+        if ({"K_nor", "theta_mod"} & (set(cfg.fixed) | set(swept))) and cart not in (
+                set(cfg.fixed) | set(swept)):
+            values.pop(cart)
+    values = resolve_gains(values)
+    n = len(next(iter(swept.values())))
+    return {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for k, v in
+            values.items()}, scen
+
+
+def _coupled_evaluate(swept: dict[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
+    values, scen = point_values(cfg, swept)
+    env = cfg.environment
+    if scen is not None and scen.environment is not None and env == "none":
+        env = scen.environment
+    p = CoupledParams(**{k: values[k] for k in MODEL_FIELDS})
+    out = analyze(p, environment=env)
+    if {"K_nor", "theta_mod"} & (set(cfg.axes) | set(cfg.fixed)):
+        out["K_Rp"], out["K_Rf"] = values["K_Rp"].copy(), values["K_Rf"].copy()
+    if cfg.simulate is not None:
+        rules = SwitchRules(**{k: values[k] for k in SWITCH_FIELDS})
+        sim, _ = simulate(p, rules, duration=cfg.simulate["duration"], dt=cfg.simulate["dt"],
+                          environment=env, integrator=cfg.simulate["integrator"],
+                          switched=scen.switched, decimate=cfg.simulate["decimate"])
+        out.update(sim)
+    return out
+
+
+def _coupled_chunk_points(cfg) -> int:
+    # Analysis: ~200 B a point; simulation keeps a few hundred samples a point.
+    return 1 << 13 if cfg.simulate is not None else 1 << 18
+
+
+KINDS: dict[str, KindSpec] = {
+    "coupled": KindSpec(
+        name="coupled",
+        parameters={**PARAMETERS, **POLAR},
+        validate=_coupled_validate,
+        variables=_coupled_variables,
+        evaluate=_coupled_evaluate,
+        chunk_points=_coupled_chunk_points,
+    ),
+}

@@ -7,8 +7,36 @@ Public API:
 - :func:`char_poly`, :func:`hurwitz`, :func:`spectral_abscissa`: the quartic's pieces.
 - :func:`paper_criterion`, :func:`critical_theta`: Z23 eqs. 26-27.
 - :func:`equilibrium`: Z23 eqs. 28-30.
+
+Certificates (design.md 3; re-verified in float64 independently of the solver):
+
+- :func:`certify_points`, :func:`certify_matrices`, :func:`certify_point`: per point.
+- :func:`common_lyapunov`, :func:`certify_region`, :func:`certify_robust`,
+  :func:`largest_certified_interval`, :func:`largest_certified_box`: one P for a family.
+- :func:`certify_switching`, :func:`certify_dwell`, :func:`destabilizing_signal`: switching.
+- :func:`certify_sampled`, :func:`max_stable_period`, :func:`sampled_matrices`: sampled data.
+- :func:`verify_continuous`, :func:`verify_discrete`: the independent re-checks.
 """
 
+from ._lmi import (
+    CERTIFIED,
+    NOT_CERTIFIED,
+    SOLVER_FAILED,
+    Certificate,
+    arc_cover,
+    certify_matrices,
+    certify_point,
+    certify_points,
+    certify_region,
+    certify_robust,
+    common_lyapunov,
+    largest_certified_box,
+    largest_certified_interval,
+    verify_continuous,
+    verify_discrete,
+)
+from ._lmi_sampled import certify_sampled, max_stable_period, sampled_matrices
+from ._lmi_switch import certify_dwell, certify_switching, destabilizing_signal
 from ._stability import (
     ANALYSIS_VARIABLES,
     analyze,
@@ -23,6 +51,11 @@ from ._stability import (
 )
 
 __all__ = [
+    "CERTIFIED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate", "arc_cover",
+    "certify_matrices", "certify_point", "certify_points", "certify_region", "certify_robust",
+    "common_lyapunov", "largest_certified_box", "largest_certified_interval",
+    "verify_continuous", "verify_discrete", "certify_sampled", "max_stable_period",
+    "sampled_matrices", "certify_dwell", "certify_switching", "destabilizing_signal",
     "ANALYSIS_VARIABLES", "analyze", "analyze_point", "char_poly", "critical_theta",
     "equilibrium", "hurwitz", "paper_criterion", "spectral_abscissa", "stiffness_damping",
 ]

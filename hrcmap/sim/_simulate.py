@@ -37,7 +37,8 @@ __all__ = ["simulate", "INTEGRATORS", "SIM_VARIABLES", "TRAJECTORY_VARIABLES", "
 INTEGRATORS = ("auto", "exact", "rk4")
 
 SIM_VARIABLES = {
-    "force_peak": ("N", "largest |F| over all integration steps (before divergence)"),
+    "force_peak": ("N", "largest |F| over all integration steps (up to the last stored "
+                        "sample before divergence)"),
     "force_final": ("N", "coupling force F at t = duration (NaN if diverged)"),
     "x_R_final": ("m", "robot position at t = duration (NaN if diverged)"),
     "settling_time": ("s", "time after which x_R stays within 2 % of its largest deviation "
@@ -148,31 +149,35 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         return F, F_E
 
     def inner(k, carry):
-        X, sup, peak, div, t_div = carry
+        X, sup, peak = carry
         t = k * dt
         if switched:
             F, F_E = forces(X)
             sup = supervise(sup, t, X[0], F + F_E, F_E, rules)
-        Xn = step(t, X, sup)
+        X = step(t, X, sup)
+        peak = jnp.maximum(peak, jnp.abs(coupling_force(X[0], X[1], p.K_HR)))
+        return X, sup, peak
+
+    def outer(carry, j):
+        # Divergence is checked once per stored sample, not per step (the check costs as
+        # much as the step); a sample that fails keeps the last good state and peak.
+        X, sup, peak, div, t_div = carry
+        block = jax.lax.fori_loop(0, decimate, lambda i, c: inner(j * decimate + i, c),
+                                  (X, sup, peak), unroll=min(decimate, 8))
+        Xn = block[0]
         # |x| <= bound is False for NaN and infinities too.
         ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
         newly = (~div) & (~ok)
         div = div | newly
-        X = tuple(jnp.where(div, x, xn) for x, xn in zip(X, Xn, strict=True))
-        t_div = jnp.where(newly, t + dt, t_div)
-        Fn = coupling_force(X[0], X[1], p.K_HR)
-        peak = jnp.where(div, peak, jnp.maximum(peak, jnp.abs(Fn)))
-        return X, sup, peak, div, t_div
-
-    def outer(carry, j):
-        carry = jax.lax.fori_loop(j * decimate, (j + 1) * decimate, inner, carry)
-        X, sup, *_ = carry
+        X, sup, peak = jax.tree_util.tree_map(lambda old, new: jnp.where(div, old, new),
+                                              (X, sup, peak), block)
         t = (j + 1) * decimate * dt
+        t_div = jnp.where(newly, t, t_div)
         F, F_E = forces(X)
         th = theta_at(sup, t, rules) if switched else jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf)
         x_Rr_t, _ = refs(t, sup)
         rec = (*X, F, F_E, th, sup[0], x_Rr_t)
-        return carry, rec
+        return (X, sup, peak, div, t_div), rec
 
     X0 = tuple(X0)
     sup0 = initial_state(rules)

@@ -44,7 +44,7 @@ from ..sim._simulate import INTEGRATORS, step_count
 __all__ = ["SweepConfig", "load_config", "parse_config", "EXAMPLES", "example_text",
            "apply_set", "to_toml"]
 
-_TOP = ("model", "sweep", "simulate")
+_TOP = ("model", "sweep", "simulate", "certify")
 _MODEL_META = ("kind", "environment")
 _SIM_KEYS = ("duration", "dt", "scenario", "integrator", "decimate")
 _SWEEP_KEYS = ("start", "stop", "num", "values", "log")

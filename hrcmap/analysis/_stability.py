@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._x64 import float64
-from ..sim._coupled import check_environment, coupling_force, mode_of, theta_of
+from ..sim._coupled import check_environment, coupling_force, mode_of
 from ..sim._params import CoupledParams
 
 __all__ = [
@@ -89,6 +89,15 @@ def _cubic_max_root(B, C, D):
     return t
 
 
+def _quad_right_root(u, v):
+    """The root of y^2 + u y + v with the largest real part (complex128)."""
+    disc = u * u - 4.0 * v
+    sq = jnp.sqrt(jnp.abs(disc))
+    re = jnp.where(disc >= 0, (-u + sq) / 2.0, -u / 2.0)
+    im = jnp.where(disc >= 0, 0.0, sq / 2.0)
+    return jax.lax.complex(re, im)
+
+
 def _quad_max_re(u, v):
     """Largest real part of the roots of y^2 + u y + v."""
     disc = u * u - 4.0 * v
@@ -101,16 +110,25 @@ def spectral_abscissa(a1, a2, a3, a4):
     Ferrari: with lambda = y - a1/4 the depressed quartic y^4 + p y^2 + q y + r factors as
     (y^2 - w y + p/2 + m + q/(2w)) (y^2 + w y + p/2 + m - q/(2w)), w = sqrt(2m), m the
     largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
-    biquadratic. The quadratic factors are then refined by Newton steps on the quartic's
-    coefficients (Bairstow), which removes the resolvent's cancellation errors.
+    biquadratic. The rightmost root is then refined by Newton steps on the quartic.
     """
-    a, b, c, d = a1, a2, a3, a4
+    # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
+    # thresholds below are relative and nothing under- or overflows.
+    sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
+                      jnp.maximum(jnp.cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
+    sig = jnp.where(sig > 0, sig, 1.0)
+    # Repeated division: sig**4 may underflow where a4 / sig / sig / sig / sig does not.
+    a = a1 / sig
+    b = a2 / sig / sig
+    c = a3 / sig / sig / sig
+    d = a4 / sig / sig / sig / sig
     p = b - 3.0 * a * a / 8.0
     q = c - a * b / 2.0 + a**3 / 8.0
     r = d - a * c / 4.0 + a * a * b / 16.0 - 3.0 * a**4 / 256.0
     m = jnp.maximum(_cubic_max_root(p, p * p / 4.0 - r, -q * q / 8.0), 0.0)
     w = jnp.sqrt(2.0 * m)
-    tiny = w <= 1e-12 * (1.0 + jnp.abs(p))
+    # Below this the resolvent root is rounding noise: treat q as 0 (Newton fixes it up).
+    tiny = w <= 1e-6
     ws = jnp.where(tiny, 1.0, w)
     # Depressed factors y^2 + u_i y + v_i, then shifted back to lambda^2 + U_i lambda + V_i.
     u1, v1 = -ws, p / 2.0 + m + q / (2.0 * ws)
@@ -134,66 +152,22 @@ def spectral_abscissa(a1, a2, a3, a4):
     # Shift y = lambda + a/4: y^2 + u y + v -> lambda^2 + (u + a/2) lambda + (v + u a/4 + a^2/16)
     U1, V1 = u1 + a / 2.0, v1 + u1 * a / 4.0 + a * a / 16.0
     U2, V2 = u2 + a / 2.0, v2 + u2 * a / 4.0 + a * a / 16.0
-    U1, V1, U2, V2 = _bairstow_polish(a, b, c, d, U1, V1, U2, V2)
-    return jnp.maximum(_quad_max_re(U1, V1), _quad_max_re(U2, V2))
+    # The rightmost root of the two factors, refined by complex Newton steps on the quartic
+    # itself (removes the resolvent's cancellation error; a multiple root, where p' ~ 0,
+    # keeps the unrefined value, which is as good as its conditioning allows).
+    r1, r2 = _quad_right_root(U1, V1), _quad_right_root(U2, V2)
+    r = jnp.where(r1.real >= r2.real, r1, r2)
+    def poly(r):
+        return (((r + a) * r + b) * r + c) * r + d
 
-
-def _bairstow_polish(a, b, c, d, U1, V1, U2, V2, steps=3):
-    """Newton on (l^2 + U1 l + V1)(l^2 + U2 l + V2) = l^4 + a l^3 + b l^2 + c l + d.
-
-    Residual: (U1 + U2 - a, V1 + V2 + U1 U2 - b, U1 V2 + U2 V1 - c, V1 V2 - d); the 4x4
-    Jacobian is solved in closed form by eliminating U2 = a - U1 and V2. A step that does
-    not reduce the residual, or meets a singular Jacobian (repeated factors), is skipped.
-    """
-    def resid(U1, V1, U2, V2):
-        return (U1 + U2 - a, V1 + V2 + U1 * U2 - b, U1 * V2 + U2 * V1 - c, V1 * V2 - d)
-
-    def norm(r):
-        return sum(jnp.abs(x) for x in r)
-
-    for _ in range(steps):
-        r = resid(U1, V1, U2, V2)
-        # Jacobian rows w.r.t. (U1, V1, U2, V2).
-        J = ((1.0, 0.0, 1.0, 0.0),
-             (U2, 1.0, U1, 1.0),
-             (V2, U2, V1, U1),
-             (0.0, V2, 0.0, V1))
-        dx = _solve4(J, r)
-        nU1, nV1, nU2, nV2 = U1 - dx[0], V1 - dx[1], U2 - dx[2], V2 - dx[3]
-        ok = jnp.isfinite(nU1) & jnp.isfinite(nV1) & jnp.isfinite(nU2) & jnp.isfinite(nV2)
-        ok = ok & (norm(resid(nU1, nV1, nU2, nV2)) < norm(r))
-        U1, V1 = jnp.where(ok, nU1, U1), jnp.where(ok, nV1, V1)
-        U2, V2 = jnp.where(ok, nU2, U2), jnp.where(ok, nV2, V2)
-    return U1, V1, U2, V2
-
-
-def _solve4(J, r):
-    """Solve a 4x4 system elementwise by Gaussian elimination with partial pivoting-free
-    Cramer-free elimination (entries are arrays; a singular pivot yields non-finite values,
-    which the caller rejects)."""
-    M = [[jnp.asarray(J[i][j], dtype=r[0].dtype) + 0.0 * r[0] for j in range(4)] + [r[i]]
-         for i in range(4)]
-    n = 4
-    for k in range(n):
-        # Swap in the row with the largest pivot magnitude (elementwise select).
-        for i in range(k + 1, n):
-            swap = jnp.abs(M[i][k]) > jnp.abs(M[k][k])
-            for j in range(k, n + 1):
-                mk, mi = M[k][j], M[i][j]
-                M[k][j] = jnp.where(swap, mi, mk)
-                M[i][j] = jnp.where(swap, mk, mi)
-        piv = M[k][k]
-        for i in range(k + 1, n):
-            f = M[i][k] / piv
-            for j in range(k, n + 1):
-                M[i][j] = M[i][j] - f * M[k][j]
-    x = [None] * n
-    for i in reversed(range(n)):
-        s = M[i][n]
-        for j in range(i + 1, n):
-            s = s - M[i][j] * x[j]
-        x[i] = s / M[i][i]
-    return x
+    pr = poly(r)
+    for _ in range(2):
+        dp = ((4.0 * r + 3.0 * a) * r + 2.0 * b) * r + c
+        rn = r - pr / jnp.where(dp == 0, 1.0, dp)
+        pn = poly(rn)
+        good = (dp != 0) & jnp.isfinite(rn) & (jnp.abs(pn) < jnp.abs(pr))
+        r, pr = jnp.where(good, rn, r), jnp.where(good, pn, pr)
+    return r.real * sig
 
 
 def paper_criterion(p: CoupledParams, environment: str = "none"):
@@ -236,7 +210,6 @@ def equilibrium(p: CoupledParams, environment: str = "none"):
 
 ANALYSIS_VARIABLES = {
     "mode": ("", "mode label 1-4 derived from theta = atan2(K_Rp, K_Rf); 0 undefined"),
-    "theta": ("rad", "switch angle atan2(K_Rp, K_Rf)"),
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz)"),
     "spectral_abscissa": ("1/s", "max Re(lambda) of A"),
     "criterion_stable": ("", "the paper's criterion det S > 0 (Z23 eq. 26)"),
@@ -250,10 +223,12 @@ ANALYSIS_VARIABLES = {
 }
 
 
-def analyze_point(p: CoupledParams, environment: str = "none") -> dict:
+def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = True) -> dict:
     """All analysis variables of :data:`ANALYSIS_VARIABLES` for one point (or elementwise).
 
     Pure and elementwise: works on scalars, on broadcast arrays and under ``jax.vmap``.
+    ``abscissa=False`` skips the spectral abscissa (the only costly variable: a quartic's
+    rightmost root), for verdict-only maps.
     """
     s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
     a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)
@@ -264,9 +239,7 @@ def analyze_point(p: CoupledParams, environment: str = "none") -> dict:
     nan = jnp.nan
     return {
         "mode": mode_of(p.K_Rp, p.K_Rf, p.eps),
-        "theta": theta_of(p.K_Rp, p.K_Rf),
         "stable": stable,
-        "spectral_abscissa": spectral_abscissa(a1, a2, a3, a4),
         "criterion_stable": crit,
         "boundary": jnp.where(stable, BOUNDARY_STABLE,
                               jnp.where(crit, BOUNDARY_FLUTTER, BOUNDARY_DIVERGENCE)
@@ -277,20 +250,22 @@ def analyze_point(p: CoupledParams, environment: str = "none") -> dict:
         "x_H_eq": jnp.where(ok, x_H, nan),
         "force_eq": jnp.where(ok, F, nan),
         "eq_exists": ok,
-    }
+    } | ({"spectral_abscissa": spectral_abscissa(a1, a2, a3, a4)} if abscissa else {})
 
 
-_analyze_jit = jax.jit(jax.vmap(analyze_point, in_axes=(0, None)), static_argnums=1)
+_analyze_jit = jax.jit(jax.vmap(analyze_point, in_axes=(0, None, None)), static_argnums=(1, 2))
 
 
 @float64
-def analyze(p: CoupledParams, environment: str = "none") -> dict[str, np.ndarray]:
+def analyze(p: CoupledParams, environment: str = "none",
+            abscissa: bool = True) -> dict[str, np.ndarray]:
     """Batched analysis (``jit`` + ``vmap``, float64) over the broadcast shape of `p`.
 
     **Arguments:**
 
     - `p`: parameters whose leaves are scalars or arrays of broadcastable shapes.
     - `environment`: ``"none"``, ``"spring"`` (included in A) or ``"wall"`` (out of contact).
+    - `abscissa`: also compute ``spectral_abscissa`` (the costly part; sweeps always do).
 
     **Returns:** a dict of numpy arrays of the broadcast shape, keys as
     :data:`ANALYSIS_VARIABLES`.
@@ -300,5 +275,5 @@ def analyze(p: CoupledParams, environment: str = "none") -> dict[str, np.ndarray
     shape = np.broadcast_shapes(*(v.shape for v in leaves.values()))
     flat = CoupledParams(**{k: jnp.asarray(np.broadcast_to(v, shape).ravel())
                             for k, v in leaves.items()})
-    out = _analyze_jit(flat, environment)
+    out = _analyze_jit(flat, environment, bool(abscissa))
     return {k: np.asarray(v).reshape(shape) for k, v in out.items()}

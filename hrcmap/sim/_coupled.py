@@ -13,8 +13,6 @@ State X = [x_R, x_H, v_R, v_H] (v = time derivative), reference X_r = [x_Rr, x_H
 
 from __future__ import annotations
 
-import math
-
 import jax.numpy as jnp
 import numpy as np
 
@@ -148,13 +146,16 @@ def theta_of(K_Rp, K_Rf):
 def mode_of(K_Rp, K_Rf, eps):
     """Mode label 1-4 of a gain pair by its switch angle (design.md 1.1); 0 if undefined.
 
-    Bands: II [0, eps), III [eps, pi/2 - eps), I [pi/2 - eps, pi/2), IV [pi/2, pi). The
-    I/IV seam theta = pi/2 (K_Rf = 0 exactly) is Mode IV's closed lower end, as the
-    paper's table lists it. K_Rp = K_Rf = 0 and theta = pi (K_Rp = 0, K_Rf < 0) are in
-    no band: label 0.
+    Bands of theta = atan2(K_Rp, K_Rf): II [0, eps), III [eps, pi/2 - eps),
+    I [pi/2 - eps, pi/2), IV [pi/2, pi). The I/IV seam theta = pi/2 (K_Rf = 0 exactly) is
+    Mode IV's closed lower end, as the paper's table lists it. K_Rp = K_Rf = 0 and
+    theta = pi (K_Rp = 0, K_Rf < 0) are in no band: label 0.
+
+    Evaluated without atan2 (it dominated the analysis' cost): for K_Rf > 0,
+    theta < eps <=> K_Rp < tan(eps) K_Rf and theta < pi/2 - eps <=> K_Rp tan(eps) < K_Rf.
     """
-    th = theta_of(K_Rp, K_Rf)
-    half = math.pi / 2
-    mode = jnp.where(th < eps, 2, jnp.where(th < half - eps, 3, jnp.where(th < half, 1, 4)))
-    undefined = ((K_Rp == 0) & (K_Rf == 0)) | (th >= math.pi)
-    return jnp.where(undefined, 0, mode).astype(jnp.int8)
+    K_Rp = jnp.abs(K_Rp)  # a signed zero K_Rp = -0.0 is +0.0
+    t = jnp.tan(eps)
+    pos = jnp.where(K_Rp < t * K_Rf, 2, jnp.where(K_Rp * t < K_Rf, 3, 1))
+    mode = jnp.where(K_Rf > 0, pos, jnp.where(K_Rp > 0, 4, 0))
+    return mode.astype(jnp.int8)

@@ -308,7 +308,21 @@ def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
     P is symmetrised and scaled to lambda_max(P) = 1. It passes if lambda_min(P) > rtol and,
     for every k, lambda_max(A_k^T P + P A_k + 2 alpha P) < -rtol (2 |A_k|_2 + 2 |alpha|);
     the thresholds exceed the Lyapunov expression's rounding error ~500 times (module
-    docstring).
+    docstring). This is design.md 3's numerical re-check after the solve.
+
+    **Arguments:**
+
+    - `P`: candidate certificate, shape (n, n) (n = 4 for the coupled model); need not be
+      exactly symmetric or normalised.
+    - `matrices`: the system matrices A_k it must cover, a sequence of (n, n) arrays (or
+      one (m, n, n) array).
+    - `alpha`: decay rate in 1/s that P must guarantee, A_k^T P + P A_k <= -2 alpha P
+      (default 0: plain stability).
+    - `rtol`: relative tolerance of the eigenvalue tests, times the matrix scale
+      (default :data:`RTOL` = 1e-12).
+
+    **Returns:** :class:`Verification` (``ok`` False, with NaN margins, if P is not finite
+    after scaling).
     """
     Pn = _normalise(P)
     As = np.asarray(matrices, dtype=np.float64).reshape(-1, *Pn.shape)
@@ -327,6 +341,16 @@ def verify_discrete(P, matrices: Sequence[np.ndarray], rtol: float = RTOL) -> Ve
     """Independent float64 check of Ad_k^T P Ad_k - P < 0 and P > 0 (P scaled as above).
 
     Threshold for the k-th expression: rtol (|Ad_k|_2^2 + 1).
+
+    **Arguments:**
+
+    - `P`: candidate certificate, shape (n, n); symmetrised and scaled to lambda_max = 1.
+    - `matrices`: the discrete-time transition matrices Ad_k (one sample period each), a
+      sequence of (n, n) arrays (or one (m, n, n) array).
+    - `rtol`: relative tolerance (default :data:`RTOL` = 1e-12), as in
+      :func:`verify_continuous`.
+
+    **Returns:** :class:`Verification`.
     """
     Pn = _normalise(P)
     Ads = np.asarray(matrices, dtype=np.float64).reshape(-1, *Pn.shape)
@@ -429,6 +453,18 @@ def certify_point(A: np.ndarray, method: str = "lyapunov", backoff: float = 1e-3
     ``method="lyapunov"``: the closed form of :func:`certify_matrices`.
     ``method="sdp"``: maximise alpha by bisection on the LMI of :func:`common_lyapunov`
     (for comparison; same answer up to the bisection tolerance, 100x slower).
+
+    **Arguments:**
+
+    - `A`: the system matrix, shape (n, n) (n = 4 for the coupled model, e.g. from
+      :func:`hrcmap.sim.system_matrices`).
+    - `method`: ``"lyapunov"`` (default) or ``"sdp"``, see above.
+    - `backoff`: relative back-off of the first decay rate tried below the supremum
+      alpha* = -max Re(lambda(A)), in (0, 1) (default 1e-3); ``"lyapunov"`` only.
+    - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
+
+    **Returns:** :class:`Certificate`; ``details["decay_bound"]`` is alpha* (1/s) for
+    ``"lyapunov"``.
     """
     t0 = time.perf_counter()
     A = np.asarray(A, dtype=np.float64)
@@ -541,6 +577,17 @@ def common_lyapunov(matrices: Sequence[np.ndarray], *, maximize_decay: bool = Tr
     A matrix with max Re(lambda) >= 0 cannot share a P: reported without calling the
     solver (``solver_status = "not_attempted: ..."``).
 
+    **Arguments:**
+
+    - `matrices`: the family A_1..A_m, a non-empty sequence of (n, n) arrays of one size.
+    - `maximize_decay`: bisect on alpha for the largest common decay rate (default True);
+      False stops after the alpha = 0 LMI (design.md 3's plain existence question).
+    - `decay_rtol`: relative width of the alpha bracket at which the bisection stops
+      (default 1e-3).
+    - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
+    - `vertices`: the complete parameter sets the matrices were built from, stored in the
+      certificate for the record (default None: none).
+
     **Returns:** :class:`Certificate` with the margins of the final verification.
     """
     t0 = time.perf_counter()
@@ -622,7 +669,16 @@ def arc_cover(K_nor: float, theta_lo: float, theta_hi: float,
     sub-arc, the intersection of the tangents at its ends (radius K_nor / cos(delta/2), at
     the sub-arc's mid angle). Each sub-arc lies in the triangle of its end points and that
     intersection, so the polygon (the convex hull) contains the arc; it reaches at most
-    ``max_overshoot`` K_nor beyond the circle. **Returns:** (m + 2, 2) array
+    ``max_overshoot`` K_nor beyond the circle.
+
+    **Arguments:**
+
+    - `K_nor`: gain magnitude (radius of the arc) in 1/s^2, Z23 eq. 6.
+    - `theta_lo`, `theta_hi`: ends of the theta_mod interval in rad, theta_lo <= theta_hi.
+    - `max_overshoot`: largest relative distance of the polygon beyond the circle
+      (default 5e-3, i.e. 0.5 % of K_nor); smaller means more vertices.
+
+    **Returns:** (m + 2, 2) array of (K_Rp, K_Rf) vertices in arc order, K_Rp clipped at 0
     (a single point when theta_lo == theta_hi).
     """
     if theta_hi < theta_lo:
@@ -752,6 +808,27 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
     (design.md 3, family 4; Z23 eq. 6); human parameters in `box` make it robust.
 
     **Arguments:** see :func:`family_vertices`; `environment` as for ``analyze``.
+
+    - `box`: parameter name -> number or [lo, hi] for names in :data:`A_PARAMETERS`
+      (default None: no box, only the gains).
+    - `theta_mod`: switch angle in rad, a number or [lo, hi] (Z23 eq. 6); its arc is
+      replaced by :func:`arc_cover`; not combinable with K_Rp/K_Rf in `box`. Default
+      None: the gains come from `box` or `base` (or, if `K_nor` is given, theta_mod takes
+      its registered default, pi/4).
+    - `K_nor`: gain magnitude in 1/s^2, a number or [lo, hi] (default None: its registered
+      default, 10, when `theta_mod` is given).
+    - `base`: parameter name -> fixed value for everything not in the set (default None:
+      registered defaults).
+    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
+      contact).
+    - `maximize_decay`: also maximise the common decay rate (default True), see
+      :func:`common_lyapunov`.
+    - `max_overshoot`: relative overshoot of the arc's polygon, see :func:`arc_cover`
+      (default 5e-3).
+    - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
+    - `field`: prefix of the field named in an :class:`InputError` (default
+      ``"region"``, the configuration section).
+
     **Returns:** :class:`Certificate` whose ``vertices`` list every vertex checked.
     """
     check_environment(environment)
@@ -769,7 +846,19 @@ def certify_robust(gains: Mapping[str, Any] | None = None,
                    human: Mapping[str, Any] | None = None, **kwargs) -> Certificate:
     """Robust certificate: one P for a gain set times a box of human parameters
     (K_Hp, K_Hd, K_Hf, K_HR; design.md 3, family 2). The certified set is the Cartesian
-    product. Keyword arguments as :func:`certify_region`."""
+    product. Keyword arguments as :func:`certify_region`.
+
+    **Arguments:**
+
+    - `gains`: the gain set, name -> number or [lo, hi] for K_Rp, K_Rf, K_Rd (default
+      None: the gains of `base` or their defaults; pass ``theta_mod``/``K_nor`` as keyword
+      arguments for an arc instead).
+    - `human`: the box of human parameters, name -> number or [lo, hi] for K_Hp, K_Hd,
+      K_Hf, K_HR (the environment's K_RE, D_RE are accepted too); default None: nominal.
+
+    **Returns:** :class:`Certificate`, as :func:`certify_region` (error field prefix
+    ``"robust"`` unless ``field`` is given).
+    """
     human = dict(human or {})
     for k in human:
         if k not in HUMAN_PARAMETERS + ENV_PARAMETERS:
@@ -828,6 +917,26 @@ def largest_certified_interval(theta_lo: float = math.pi / 2, theta_hi: float | 
     (nominal exact boundary), ``theta_c`` (the paper's eq. 27, nominal human values),
     ``tol`` and the trials. The certificate proves the interval, not that the next theta
     is unstable: certified <= exact <= theta_c.
+
+    **Arguments:**
+
+    - `theta_lo`: fixed lower end of the interval in rad (default pi/2, Mode IV's closed
+      lower end, design.md 1.1).
+    - `theta_hi`: upper end of the search in rad (default None: pi).
+    - `K_nor`: gain magnitude in 1/s^2 (default None: its registered default, 10).
+    - `base`: parameter name -> fixed value for everything else (default None: registered
+      defaults; these are also the nominal values for ``theta_exact`` and ``theta_c``).
+    - `human`: optional box of human parameters, name -> number or [lo, hi], certified
+      together with the arc (default None: nominal human).
+    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
+      contact).
+    - `tol`: bisection tolerance on the interval's upper end in rad (default 1e-4).
+    - `max_overshoot`: relative overshoot of the arc's polygon, see :func:`arc_cover`
+      (default 5e-3).
+    - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
+
+    **Returns:** :class:`Certificate` of the largest certified interval (of
+    [theta_lo, theta_lo] if even that fails), with the ``details`` above.
     """
     t0 = time.perf_counter()
     check_environment(environment)
@@ -895,6 +1004,30 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
     ``details`` holds ``scale`` (s, None if not even the centre is certified),
     ``box_certified`` (the certified intervals) and the trials; the certificate is the
     one of the certified box, with its decay rate.
+
+    **Arguments:**
+
+    - `box`: parameter name -> number or [lo, hi] for names in :data:`A_PARAMETERS`; the
+      intervals are shrunk together (a number stays fixed).
+    - `theta_mod`: switch angle in rad, a number or [lo, hi] (Z23 eq. 6); its arc is
+      replaced by :func:`arc_cover`; not combinable with K_Rp/K_Rf in `box`. Default
+      None: the gains come from `box` or `base` (or, if `K_nor` is given, theta_mod takes
+      its registered default, pi/4).
+    - `K_nor`: gain magnitude in 1/s^2, a number or [lo, hi] (default None: its registered
+      default, 10, when `theta_mod` is given).
+    - `base`: parameter name -> fixed value for everything not in the set (default None:
+      registered defaults).
+    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
+      contact).
+    - `tol`: bisection tolerance on the scale s (default 1e-3).
+    - `max_overshoot`: relative overshoot of the arc's polygon, see :func:`arc_cover`
+      (default 5e-3).
+    - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
+    - `field`: prefix of the field named in an :class:`InputError` (default
+      ``"robust"``).
+
+    **Returns:** :class:`Certificate` of the largest certified box (or the failed attempt
+    at the centre when none is certified), with the ``details`` above.
     """
     t0 = time.perf_counter()
     ranges = {k: _interval(k, v, f"{field}.{k}") for k, v in box.items()}

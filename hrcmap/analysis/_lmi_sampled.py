@@ -118,6 +118,23 @@ def sampled_matrices(params: Mapping[str, Any], h, law: str = "acceleration",
     Phi = exp(A0 h) and Gamma = int_0^h exp(A0 s) ds B from one exponential of the
     augmented matrix [[A0, B], [0, 0]] h; Ad = Phi + Gamma K. For the velocity law the
     last state is the previous command (its row is Ad[3] = K).
+
+    **Arguments:**
+
+    - `params`: parameter name -> scalar or array (broadcast together and flattened to N
+      points); missing :class:`~hrcmap.sim.CoupledParams` fields take their registered
+      defaults.
+    - `h`: sample period in s, a scalar or shape (N,) (one period per point).
+    - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every period and held) or
+      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
+      docstring.
+    - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
+      ``"wall"`` (out of contact).
+    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
+      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+
+    **Returns:** Ad, shape (N, 4, 4): the one-period closed-loop transition matrix, state
+    [x_R, x_H, v_R, v_H] (acceleration law) or [x_R, x_H, v_H, u_{k-1}] (velocity law).
     """
     check_environment(environment)
     A0, B, K = _open_loop(params, law, environment, d_v)
@@ -213,6 +230,26 @@ def max_stable_period(params: Mapping[str, Any], law: str = "acceleration",
     and the first unstable grid period. NaN where already unstable at h_min (e.g. the
     continuous loop is unstable), h_max where stable on the whole grid. An instability
     window narrower than the grid step can be missed.
+
+    **Arguments:**
+
+    - `params`: parameter name -> scalar or array (broadcast together and flattened to N
+      points); missing :class:`~hrcmap.sim.CoupledParams` fields take their registered
+      defaults.
+    - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every period and held) or
+      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
+      docstring.
+    - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
+      ``"wall"`` (out of contact).
+    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
+      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+    - `h_min`: smallest period of the grid in s (default 1e-5).
+    - `h_max`: largest period of the grid in s (default 1.0).
+    - `n_grid`: number of geometrically spaced grid periods (default 80).
+    - `bisect`: number of (geometric) bisection steps after the grid (default 30).
+
+    **Returns:** array of shape (N,): the largest Schur-stable period in s per point (NaN
+    or `h_max` as above).
     """
     cols = _columns(params)
     N = cols["K_Rp"].shape[0]
@@ -246,6 +283,26 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
     along h, :func:`max_stable_period`), a verified certificate at 0.999 of it, the
     continuous-time verdict of the same law (max Re lambda) and, for the velocity law,
     ``loop_gain`` = K_Rf K_Hd / K_Hf.
+
+    **Arguments:**
+
+    - `point`: parameter name -> number for one point (missing fields take their
+      registered defaults; ``K_nor``/``theta_mod`` are resolved to K_Rp/K_Rf, Z23 eq. 6).
+    - `period`: sample period h in s, positive and finite.
+    - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every h and held) or
+      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
+      docstring.
+    - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
+      ``"wall"`` (out of contact).
+    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
+      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+    - `h_max`: upper end of the search for ``max_stable_period`` in s (default 1.0).
+    - `rtol`: relative tolerance of the float64 re-check, as in
+      :func:`hrcmap.analysis.verify_discrete` (default 1e-12).
+
+    **Returns:** :class:`~hrcmap.analysis.Certificate` with ``period`` set; when certified
+    its ``decay_rate`` (1/s) is -ln(rho_P) / h, rho_P the per-sample contraction of
+    |x|_P.
     """
     t0 = time.perf_counter()
     if not (period > 0 and math.isfinite(period)):

@@ -112,6 +112,24 @@ def certify_switching(matrix_sets: Sequence[Sequence[np.ndarray]] | None = None,
     with :func:`mode_vertices` keyword arguments). ``not_certified`` means no common
     quadratic Lyapunov function exists for these matrices (or none was found), which does
     not mean that some switching signal destabilises: see :func:`certify_dwell`.
+    (design.md 3, family 3.)
+
+    **Arguments:**
+
+    - `matrix_sets`: one sequence of (n, n) system matrices per mode (default None: build
+      them from `modes`).
+    - `modes`: mode labels 1-4 or ``"I"``-``"IV"`` (used when `matrix_sets` is None);
+      each mode's theta_mod, K_nor, base point and optional human box come from the
+      keyword arguments of :func:`mode_vertices`.
+    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
+      contact); used only with `modes`.
+    - `maximize_decay`: also maximise the common decay rate (default True), see
+      :func:`hrcmap.analysis.common_lyapunov`.
+    - `rtol`: relative tolerance of the float64 re-check (default 1e-12).
+
+    **Returns:** :class:`~hrcmap.analysis.Certificate` with one common ``P``;
+    ``details["n_modes"]`` is the number of modes, and ``vertices`` carry a ``mode`` key
+    when built from `modes`.
     """
     t0 = time.perf_counter()
     verts: list = []
@@ -215,6 +233,24 @@ def certify_dwell(matrices: Sequence[np.ndarray] | None = None, *,
     Give one matrix per mode (`matrices`) or `modes` (labels 1-4, one parameter point
     each: a dwell certificate is not vertex-checkable, exp(A T) is not multi-affine).
     `transitions`: allowed switches (i, j) by position; default every ordered pair.
+    (design.md 3, family 3.)
+
+    **Arguments:**
+
+    - `matrices`: one (n, n) system matrix per mode (default None: build them from
+      `modes`).
+    - `modes`: mode labels 1-4 or ``"I"``-``"IV"``, with a single theta_mod each (keyword
+      arguments of :func:`mode_vertices`, no ``human`` box).
+    - `transitions`: allowed switches as (i, j) index pairs into the mode list, i != j
+      (default None: every ordered pair).
+    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
+      contact); used only with `modes`.
+    - `dwell_rtol`: relative width of the dwell-time bracket at which the bisection stops
+      (default 1e-3).
+    - `rtol`: relative tolerance of the float64 re-check, :func:`verify_dwell` (default
+      1e-12).
+    - `search_signal`: also search for a destabilising switching signal below the dwell
+      time (default True).
 
     First tries a common P (dwell time 0: arbitrary switching). Otherwise doubles T from
     the slowest mode's time constant until the LMIs are feasible, then bisects to
@@ -320,6 +356,15 @@ def destabilizing_signal(matrices: Sequence[np.ndarray], tau_max: float,
     ``durations`` (s), ``spectral_radius`` (per period), ``growth_rate`` (1/s),
     ``min_duration``, ``norms`` (|x| at the switching instants) and ``growth``
     (|x_end| / |x_0|).
+
+    **Arguments:**
+
+    - `matrices`: one (n, n) system matrix per mode.
+    - `tau_max`: longest duration searched in s (typically the certified dwell time).
+    - `transitions`: allowed switches as (i, j) index pairs (default None: every ordered
+      pair); a pair of modes is searched only if both i -> j and j -> i are allowed.
+    - `n_grid`: number of geometrically spaced durations per mode (default 40).
+    - `cycles`: number of periods simulated for the returned signal (default 20).
     """
     As = [np.asarray(A, dtype=np.float64) for A in matrices]
     N = len(As)

@@ -43,7 +43,17 @@ BOUNDARY_STABLE, BOUNDARY_DIVERGENCE, BOUNDARY_FLUTTER = 0, 1, 2
 def stiffness_damping(p: CoupledParams, environment: str = "none"):
     """Entries of S and D (design.md 1), with a ``spring`` environment through the sensor.
 
-    **Returns:** ``(s11, s12, s21, s22, d1, d2)``.
+    S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR], [K_Hf K_HR, K_Hp + K_Hf K_HR]] and
+    D = diag(K_Rd + K_Rf D_RE, K_Hd), with K_RE = D_RE = 0 unless ``"spring"``.
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
+    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
+      force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
+
+    **Returns:** ``(s11, s12, s21, s22, d1, d2)``: the entries of S in 1/s^2 and the
+    diagonal of D in 1/s, each with the broadcast shape of `p`'s leaves.
     """
     k_env = p.K_RE if environment == "spring" else 0.0
     d_env = p.D_RE if environment == "spring" else 0.0
@@ -55,7 +65,22 @@ def stiffness_damping(p: CoupledParams, environment: str = "none"):
 
 
 def char_poly(s11, s12, s21, s22, d1, d2):
-    """Coefficients (a1, a2, a3, a4) of the monic characteristic quartic of A."""
+    """Coefficients (a1, a2, a3, a4) of the monic characteristic quartic of A.
+
+    det(lambda^2 I + lambda D + S) = lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4
+    with a1 = d1 + d2, a2 = s11 + s22 + d1 d2, a3 = d1 s22 + d2 s11, a4 = det S (see the
+    module docstring; design.md 1.3).
+
+    **Arguments:**
+
+    - `s11`, `s12`, `s21`, `s22`: entries of the stiffness block S in 1/s^2, as returned
+      by :func:`stiffness_damping`.
+    - `d1`, `d2`: the diagonal of the damping block D in 1/s (robot, hand).
+
+    All are scalars or arrays that broadcast together.
+
+    **Returns:** ``(a1, a2, a3, a4)`` in 1/s, 1/s^2, 1/s^3, 1/s^4, broadcast shape.
+    """
     a1 = d1 + d2
     a2 = s11 + s22 + d1 * d2
     a3 = d1 * s22 + d2 * s11
@@ -64,7 +89,20 @@ def char_poly(s11, s12, s21, s22, d1, d2):
 
 
 def hurwitz(a1, a2, a3, a4):
-    """Routh-Hurwitz test of the monic quartic. **Returns:** ``(stable, Delta2, Delta3)``."""
+    """Routh-Hurwitz test of the monic quartic. **Returns:** ``(stable, Delta2, Delta3)``.
+
+    The quartic lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4 is Hurwitz iff
+    a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and Delta3 = a3 Delta2 - a1^2 a4 > 0
+    (design.md 1.3; Delta3 = 0 is the flutter boundary).
+
+    **Arguments:**
+
+    - `a1`, `a2`, `a3`, `a4`: coefficients of the monic quartic, as returned by
+      :func:`char_poly` (scalars or arrays that broadcast together).
+
+    **Returns:** ``stable`` (bool array: every root has Re < 0) and the Hurwitz
+    determinants ``Delta2``, ``Delta3``, all with the broadcast shape.
+    """
     d2 = a1 * a2 - a3
     d3 = a3 * d2 - a1 * a1 * a4
     stable = (a1 > 0) & (a3 > 0) & (a4 > 0) & (d2 > 0) & (d3 > 0)
@@ -111,6 +149,14 @@ def spectral_abscissa(a1, a2, a3, a4):
     (y^2 - w y + p/2 + m + q/(2w)) (y^2 + w y + p/2 + m - q/(2w)), w = sqrt(2m), m the
     largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
     biquadratic. The rightmost root is then refined by Newton steps on the quartic.
+
+    **Arguments:**
+
+    - `a1`, `a2`, `a3`, `a4`: coefficients of the monic quartic, as returned by
+      :func:`char_poly` (scalars or arrays that broadcast together).
+
+    **Returns:** the spectral abscissa max Re(lambda) in 1/s, with the broadcast shape
+    (negative iff the point is exponentially stable).
     """
     # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
     # thresholds below are relative and nothing under- or overflows.
@@ -175,6 +221,14 @@ def paper_criterion(p: CoupledParams, environment: str = "none"):
 
     K_Rp K_Hp + (K_Rp K_Hf + K_Hp K_Rf) K_HR > 0 (plus the spring environment's term).
     Necessary for stability, not sufficient (design.md 1.3).
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
+    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
+      force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
+
+    **Returns:** bool array, broadcast shape of `p`'s leaves: det S > 0.
     """
     s11, s12, s21, s22, _, _ = stiffness_damping(p, environment)
     return s11 * s22 - s12 * s21 > 0
@@ -184,6 +238,17 @@ def critical_theta(K_Hp, K_Hf, K_HR):
     """Mode IV's critical switch angle, Z23 eq. 27: pi - atan(K_Hp K_HR / (K_Hp + K_Hf K_HR)).
 
     det S > 0 at fixed K_nor > 0 exactly for theta < theta_c (theta in [0, pi]).
+    Independent of K_nor (design.md 1.3).
+
+    **Arguments:**
+
+    - `K_Hp`: human arm stiffness in 1/s^2 (Z23 eq. 3).
+    - `K_Hf`: human reflex (force) gain in m/(N s^2) (Z23 eq. 3).
+    - `K_HR`: hand-robot coupling stiffness in N/m.
+
+    All are scalars or jax arrays that broadcast together.
+
+    **Returns:** theta_c in rad, in (pi/2, pi] for non-negative gains, broadcast shape.
     """
     return math.pi - jnp.arctan(K_Hp * K_HR / (K_Hp + K_Hf * K_HR))
 
@@ -191,7 +256,15 @@ def critical_theta(K_Hp, K_Hf, K_HR):
 def equilibrium(p: CoupledParams, environment: str = "none"):
     """Rest point of S [x_R; x_H] = [K_Rp x_Rr + K_Rf K_RE x_Er; K_Hp x_Hr] (Z23 eqs. 28-30).
 
-    **Returns:** ``(x_R, x_H, F, exists)``; F = -K_HR (x_R + x_H). Where S is singular
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
+    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
+      force sensor, and its rest term K_Rf K_RE x_Er the right-hand side) or ``"wall"``
+      (analysed out of contact, like ``"none"``).
+
+    **Returns:** ``(x_R, x_H, F, exists)``; F = -K_HR (x_R + x_H). Positions in m, F in N,
+    each with the broadcast shape of `p`'s leaves. Where S is singular
     (|det S| below 1e-12 of its scale) the values are NaN and ``exists`` is False. Stability
     is not checked here; :func:`analyze_point` also blanks unstable points.
     """
@@ -229,6 +302,17 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
     Pure and elementwise: works on scalars, on broadcast arrays and under ``jax.vmap``.
     ``abscissa=False`` skips the spectral abscissa (the only costly variable: a quartic's
     rightmost root), for verdict-only maps.
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
+    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
+      force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
+    - `abscissa`: also compute ``spectral_abscissa`` (default True).
+
+    **Returns:** a dict keyed as :data:`ANALYSIS_VARIABLES` (without
+    ``spectral_abscissa`` when `abscissa` is False), each entry with the broadcast shape
+    of `p`'s leaves. Equilibrium entries are NaN where the point is unstable or S singular.
     """
     s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
     a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)

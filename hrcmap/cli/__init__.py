@@ -18,7 +18,7 @@ from .._errors import InputError
 __all__ = ["cli", "main"]
 
 #: Sub-command modules; each defines a click object named ``command``.
-_COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify"]
+_COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg"]
 
 
 class _Group(click.Group):

@@ -67,11 +67,26 @@ def simulate_axes(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR, x_Rr, x_Hr, *, durat
 
     **Arguments:**
 
-    - `K_Rp` ... `K_Hf`: per-axis gains (scalars or length-n arrays), Z23 eqs. 2-3.
+    - `K_Rp` ... `K_Hf`: per-axis gains (scalars or length-n arrays), Z23 eqs. 2-3:
+      `K_Rp` robot position stiffness (1/s^2), `K_Rf` robot force-feedback gain
+      (m/(N s^2)), `K_Rd` robot damping (1/s), `K_Hp` human arm stiffness (1/s^2),
+      `K_Hd` human arm damping (1/s), `K_Hf` human reflex gain (m/(N s^2)).
     - `K_HR`: coupling stiffness, scalar, length-n diagonal or full (n, n) symmetric matrix.
-    - `x_Rr`, `x_Hr`: references per axis.
+    - `x_Rr`, `x_Hr`: robot reference and human intended position per axis in m (scalars or
+      shape (n,)), constant in time.
+    - `duration`: simulated span in s; must be a whole number of steps `dt`.
+    - `dt`: fixed integration step in s.
     - `environment`: ``"none"`` or ``"wall"`` (per-axis surfaces at `x_Er`, pushing only).
+    - `K_RE`: wall stiffness in N/m, scalar or shape (n,) (default 0; used only with
+      ``"wall"``).
+    - `D_RE`: wall damping in N s/m, scalar or shape (n,) (default 0; acts only in
+      contact).
+    - `x_Er`: wall surface position in m, scalar or shape (n,) (default 0).
     - `integrator`: ``"auto"``, ``"exact"`` (no wall) or ``"rk4"``.
+    - `X0`: initial state, shape (4n,): the n-blocks [x_R, x_H, v_R, v_H] stacked (default
+      None: rest at 0).
+    - `decimate`: integration steps between stored samples; must divide the step count.
+      Default None keeps at least 500 samples (every step for short runs).
 
     **Returns:** dict with ``t`` (samples,), ``x_R``, ``x_H``, ``F`` (samples, n), where
     ``F = -K_HR (x_R + x_H)`` is the coupling force on the robot.

@@ -48,6 +48,14 @@ def coupling_force(x_R, x_H, K_HR):
 
     x_H is measured opposite to x_R, so x_R + x_H is the coupling's stretch. The same F
     acts on the hand in the hand's own coordinate.
+
+    **Arguments:**
+
+    - `x_R`: robot position in m (scalar or array; broadcast with the others).
+    - `x_H`: hand position in m, measured in the opposite direction to `x_R`.
+    - `K_HR`: hand-robot coupling stiffness in N/m.
+
+    **Returns:** the force F in N, with the broadcast shape of the arguments.
     """
     return -K_HR * (x_R + x_H)
 
@@ -58,6 +66,16 @@ def environment_force(x_R, v_R, p: CoupledParams, environment: str):
     ``"none"``: 0. ``"spring"``: bilateral, -K_RE (x_R - x_Er) - D_RE v_R. ``"wall"``: a
     unilateral surface at x_Er on the positive side: it pushes back while penetrated and
     never pulls (the damper acts only in contact, and the total never pulls).
+
+    **Arguments:**
+
+    - `x_R`: robot position in m (scalar or jax array).
+    - `v_R`: robot velocity in m/s, same shape as `x_R`.
+    - `p`: :class:`CoupledParams`; only its environment fields are used: stiffness
+      ``K_RE`` (N/m), damping ``D_RE`` (N s/m) and constraint position ``x_Er`` (m).
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"`` (see above).
+
+    **Returns:** the environment force F_E in N, shape of `x_R` (zeros for ``"none"``).
     """
     if environment == "none":
         return jnp.zeros_like(x_R)
@@ -77,7 +95,24 @@ def accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p: CoupledParams,
     measures the sum of the hand's and the environment's forces (design.md 1.4); the hand
     feels only the coupling.
 
-    **Returns:** ``(a_R, a_H, F, F_E)``.
+    **Arguments:**
+
+    - `x_R`, `x_H`: robot and hand positions in m (`x_H` measured opposite to `x_R`).
+    - `v_R`, `v_H`: robot and hand velocities in m/s.
+    - `x_Rr`, `x_Hr`: robot reference position and human intended position in m, at the
+      current time (a ramping reference is evaluated by the caller).
+    - `K_Rp`: robot position stiffness (per unit mass) in 1/s^2, Z23 eq. 2.
+    - `K_Rf`: robot force-feedback gain in m/(N s^2), Z23 eq. 2.
+    - `p`: :class:`CoupledParams` supplying the remaining gains (``K_Rd``, ``K_Hp``,
+      ``K_Hd``, ``K_Hf``, ``K_HR``) and the environment; its own ``K_Rp``, ``K_Rf``,
+      ``x_Rr`` and ``x_Hr`` are ignored here.
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"``, see :func:`environment_force`.
+
+    All array arguments broadcast together (scalars or jax arrays).
+
+    **Returns:** ``(a_R, a_H, F, F_E)``: the robot and hand accelerations in m/s^2, the
+    coupling force F (:func:`coupling_force`) and the environment force F_E
+    (:func:`environment_force`) in N.
     """
     F = coupling_force(x_R, x_H, p.K_HR)
     F_E = environment_force(x_R, v_R, p, environment)
@@ -93,6 +128,13 @@ def system_matrices(p: CoupledParams, environment: str = "none"):
     [K_Hf K_HR, K_Hp + K_Hf K_HR]] and D = diag(K_Rd + K_Rf D_RE, K_Hd); the ``spring``
     environment adds its stiffness and damping through the force sensor. ``"wall"`` is
     analysed out of contact (it is not linear), like ``"none"``.
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` of one point (scalar leaves; each is converted with
+      ``float``).
+    - `environment`: ``"none"`` (default), ``"spring"`` or ``"wall"``; only ``"spring"``
+      changes the matrices.
 
     **Returns:** ``(A, E, e)`` as float64 numpy arrays, shapes (4, 4), (4, 2), (4,);
     ``e`` is the constant input of the environment's rest position.
@@ -118,6 +160,20 @@ def system_matrices_axes(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR):
     be a scalar, a vector (diagonal) or a full symmetric (n, n) matrix, so the axes couple
     through the hand only. The force on the robot is F = -K_HR (x_R + x_H).
 
+    **Arguments:**
+
+    - `K_Rp`: robot position stiffness per axis in 1/s^2 (Z23 eq. 2).
+    - `K_Rf`: robot force-feedback gain per axis in m/(N s^2) (Z23 eq. 2).
+    - `K_Rd`: robot damping per axis in 1/s.
+    - `K_Hp`: human arm stiffness per axis in 1/s^2 (Z23 eq. 3).
+    - `K_Hd`: human arm damping per axis in 1/s.
+    - `K_Hf`: human reflex (force) gain per axis in m/(N s^2) (Z23 eq. 3).
+    - `K_HR`: hand-robot coupling stiffness in N/m: scalar, shape (n,) (diagonal) or a full
+      (n, n) matrix.
+
+    Each gain is a scalar or shape (n,); scalars are broadcast to all n axes, and n is the
+    longest length given.
+
     **Returns:** ``(A, E)`` as jax arrays, shapes (4n, 4n), (4n, 2n).
     """
     K_HR = jnp.asarray(K_HR, dtype=float)
@@ -138,7 +194,18 @@ def system_matrices_axes(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR):
 
 
 def theta_of(K_Rp, K_Rf):
-    """The switch angle of a gain pair, theta = atan2(K_Rp, K_Rf) in [0, pi] (Z23 eq. 6)."""
+    """The switch angle of a gain pair, theta = atan2(K_Rp, K_Rf) in [0, pi] (Z23 eq. 6).
+
+    **Arguments:**
+
+    - `K_Rp`: robot position stiffness in 1/s^2 (its sign is ignored; a signed zero counts
+      as +0).
+    - `K_Rf`: robot force-feedback gain in m/(N s^2).
+
+    Both are scalars or jax arrays that broadcast together.
+
+    **Returns:** theta_mod in rad, in [0, pi], with the broadcast shape.
+    """
     # abs() maps a signed zero K_Rp = -0.0 onto +0.0 so that theta stays in [0, pi].
     return jnp.arctan2(jnp.abs(K_Rp), K_Rf)
 
@@ -153,6 +220,17 @@ def mode_of(K_Rp, K_Rf, eps):
 
     Evaluated without atan2 (it dominated the analysis' cost): for K_Rf > 0,
     theta < eps <=> K_Rp < tan(eps) K_Rf and theta < pi/2 - eps <=> K_Rp tan(eps) < K_Rf.
+
+    **Arguments:**
+
+    - `K_Rp`: robot position stiffness in 1/s^2 (its sign is ignored).
+    - `K_Rf`: robot force-feedback gain in m/(N s^2).
+    - `eps`: mode band half-width epsilon in rad, in (0, pi/4] (parameter ``eps``, hrcmap
+      default 0.1).
+
+    All three are scalars or jax arrays that broadcast together.
+
+    **Returns:** int8 array of mode labels (0-4, see :data:`MODE_NAMES`), broadcast shape.
     """
     K_Rp = jnp.abs(K_Rp)  # a signed zero K_Rp = -0.0 is +0.0
     t = jnp.tan(eps)

@@ -102,7 +102,7 @@ def _augmented(p: CoupledParams, environment: str):
 
 
 def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, integrator,
-                    switched, dt, n_steps, decimate):
+                    switched, dt, n_steps, decimate, ramps=True):
     """One point: scan over n_steps // decimate stored samples of `decimate` steps each."""
     bound = rules.diverge_bound
     x_Rr0, x_Hr0 = p.x_Rr, p.x_Hr
@@ -112,7 +112,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         # References ramp linearly, so their contribution over a step is c + d t.
         zr = (x_Rr0, x_Hr0, p.v_Rr, p.v_Hr, 1.0)
         c = [sum(G[i, 4 + j] * zr[j] for j in range(5)) for i in range(4)]
-        d = [G[i, 4] * p.v_Rr + G[i, 5] * p.v_Hr for i in range(4)]
+        d = [G[i, 4] * p.v_Rr + G[i, 5] * p.v_Hr for i in range(4)] if ramps else None
 
     def refs(t, sup):
         x_Rr = reference(sup, t, x_Rr0, p.v_Rr, rules) if switched else x_Rr0 + p.v_Rr * t
@@ -134,8 +134,11 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
 
     def step(t, X, sup):
         if integrator == "exact":
-            return tuple(X[i] + (G[i, 0] * X[0] + G[i, 1] * X[1] + G[i, 2] * X[2]
-                                 + G[i, 3] * X[3] + c[i] + d[i] * t) for i in range(4))
+            lin = [G[i, 0] * X[0] + G[i, 1] * X[1] + G[i, 2] * X[2] + G[i, 3] * X[3] + c[i]
+                   for i in range(4)]
+            if ramps:  # static: the ramp term costs as much as the rest of the step
+                lin = [lin[i] + d[i] * t for i in range(4)]
+            return tuple(X[i] + lin[i] for i in range(4))
         k1 = f(t, X, sup)
         k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), sup)
         k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), sup)
@@ -163,7 +166,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         # much as the step); a sample that fails keeps the last good state and peak.
         X, sup, peak, div, t_div = carry
         block = jax.lax.fori_loop(0, decimate, lambda i, c: inner(j * decimate + i, c),
-                                  (X, sup, peak), unroll=min(decimate, 8))
+                                  (X, sup, peak), unroll=decimate if decimate <= 16 else 8)
         Xn = block[0]
         # |x| <= bound is False for NaN and infinities too.
         ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
@@ -209,16 +212,17 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
 
 
 @functools.partial(jax.jit, static_argnames=("environment", "integrator", "switched", "dt",
-                                             "n_steps", "decimate", "trajectory"))
+                                             "n_steps", "decimate", "trajectory", "ramps"))
 def _simulate_batch(p, rules, X0, *, environment, integrator, switched, dt, n_steps, decimate,
-                    trajectory):
+                    trajectory, ramps):
     fn = functools.partial(_simulate_point, environment=environment, integrator=integrator,
-                           switched=switched, dt=dt, n_steps=n_steps, decimate=decimate)
+                           switched=switched, dt=dt, n_steps=n_steps, decimate=decimate,
+                           ramps=ramps)
     out, traj = jax.vmap(fn)(p, rules, X0)
     return (out, traj) if trajectory else (out, None)
 
 
-def _default_decimate(n_steps: int, target: int = 500) -> int:
+def _default_decimate(n_steps: int, target: int = 200) -> int:
     """Largest divisor of n_steps giving at least `target` stored samples (or every step)."""
     if n_steps <= target:
         return 1
@@ -233,7 +237,7 @@ def _default_decimate(n_steps: int, target: int = 500) -> int:
 def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: float,
              dt: float, environment: str = "none", integrator: str = "auto",
              switched: bool = False, decimate: int | None = None, trajectory: bool = False,
-             X0=None):
+             X0=None, chunk: int = 16384):
     """Simulate a batch of points of the coupled model from X0 (default rest at 0).
 
     **Arguments:**
@@ -246,9 +250,11 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     - `integrator`: ``"auto"``, ``"exact"`` (linear, unswitched only) or ``"rk4"``.
     - `switched`: run the supervisor of design.md 1.5 (theta from the rules, not K_Rp/K_Rf).
     - `decimate`: steps between stored samples (must divide the step count); default keeps
-      at least 500 samples.
+      at least 200 samples. Divergence is checked, and the trajectory stored, per sample.
     - `trajectory`: also return the stored samples.
     - `X0`: initial state [x_R, x_H, v_R, v_H], broadcastable to the batch.
+    - `chunk`: points per kernel call; memory is bounded by it, not by the batch (the
+      last chunk is padded so that one compiled kernel serves every call).
 
     **Returns:** ``(outputs, trajectory)``: dicts of numpy arrays; outputs keyed as
     :data:`SIM_VARIABLES` with the batch shape, trajectory (or None) keyed as
@@ -277,16 +283,32 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     X0 = np.zeros(4) if X0 is None else np.asarray(X0, dtype=np.float64)
     shape = np.broadcast_shapes(*(v.shape for v in leaves.values()), X0.shape[:-1])
     n = int(np.prod(shape))
-    flat = {k: jnp.asarray(np.broadcast_to(v, shape).reshape(n)) for k, v in leaves.items()}
-    pb = CoupledParams(**{k[2:]: v for k, v in flat.items() if k.startswith("p.")})
-    rb = SwitchRules(**{k[2:]: v for k, v in flat.items() if k.startswith("r.")})
-    X0b = jnp.asarray(np.broadcast_to(X0, shape + (4,)).reshape(n, 4))
-    out, traj = _simulate_batch(pb, rb, X0b, environment=environment, integrator=integrator,
-                                switched=bool(switched), dt=float(dt), n_steps=n_steps,
-                                decimate=int(decimate), trajectory=bool(trajectory))
-    out = {k: np.asarray(v).reshape(shape) for k, v in out.items()}
-    if traj is not None:
+    flat = {k: np.broadcast_to(v, shape).reshape(n) for k, v in leaves.items()}
+    X0f = np.broadcast_to(X0, shape + (4,)).reshape(n, 4)
+    ramps = bool(np.any(flat["p.v_Rr"] != 0) or np.any(flat["p.v_Hr"] != 0))
+    if chunk < 1:
+        raise InputError("simulate.chunk", "must be at least 1")
+    size = min(int(chunk), n)
+    outs, trajs = [], []
+    for lo in range(0, n, size):
+        idx = np.minimum(np.arange(lo, lo + size), n - 1)  # pad the last chunk
+        pb = CoupledParams(**{k[2:]: jnp.asarray(v[idx]) for k, v in flat.items()
+                              if k.startswith("p.")})
+        rb = SwitchRules(**{k[2:]: jnp.asarray(v[idx]) for k, v in flat.items()
+                            if k.startswith("r.")})
+        o, tj = _simulate_batch(pb, rb, jnp.asarray(X0f[idx]), environment=environment,
+                                integrator=integrator, switched=bool(switched), dt=float(dt),
+                                n_steps=n_steps, decimate=int(decimate),
+                                trajectory=bool(trajectory), ramps=ramps)
+        m = min(size, n - lo)
+        outs.append({k: np.asarray(v)[:m] for k, v in o.items()})
+        if tj is not None:
+            trajs.append({k: np.asarray(v)[:m] for k, v in tj.items()})
+    out = {k: np.concatenate([o[k] for o in outs]).reshape(shape) for k in outs[0]}
+    traj = None
+    if trajectory:
         samples = n_steps // decimate
-        traj = {k: np.asarray(v).reshape(shape + (samples,)) for k, v in traj.items()}
+        traj = {k: np.concatenate([t[k] for t in trajs]).reshape(shape + (samples,))
+                for k in trajs[0]}
         traj["t"] = np.arange(1, samples + 1) * decimate * float(dt)
     return out, traj

@@ -133,7 +133,17 @@ def _axis(name: str, spec: Any) -> np.ndarray:
 
 
 def parse_config(raw: dict[str, Any]) -> SweepConfig:
-    """Validate a parsed TOML document. Raises :class:`InputError` on the first problem."""
+    """Validate a parsed TOML document. Raises :class:`InputError` on the first problem.
+
+    **Arguments:**
+
+    - `raw`: the parsed document (``tomllib`` output, overrides already applied with
+      :func:`apply_set`): tables ``model``, ``sweep``, optional ``simulate`` and
+      ``certify``, in the format of the module docstring. Not modified (a deep copy is
+      validated and kept as :attr:`SweepConfig.raw`).
+
+    **Returns:** the validated :class:`SweepConfig`.
+    """
     raw = copy.deepcopy(raw)
     for key in raw:
         if key not in _TOP:
@@ -202,7 +212,17 @@ def _simulate_table(sim: Any, kind: str) -> dict[str, Any]:
 
 
 def load_config(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> SweepConfig:
-    """Read a TOML file, apply ``--set NAME=VALUE`` overrides, validate."""
+    """Read a TOML file, apply ``--set NAME=VALUE`` overrides, validate.
+
+    **Arguments:**
+
+    - `path`: the TOML config file (str or :class:`~pathlib.Path`).
+    - `sets`: ``NAME=VALUE`` override strings, applied in order by :func:`apply_set`
+      (default: none).
+
+    **Returns:** the validated :class:`SweepConfig`. **Raises:** :class:`InputError` if
+    the file is missing, is not valid TOML, or fails validation.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError("CONFIG", f"no such file: {path}")
@@ -214,7 +234,15 @@ def load_config(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Swe
 
 
 def example_text(name: str) -> str:
-    """The TOML text of a built-in example config."""
+    """The TOML text of a built-in example config.
+
+    **Arguments:**
+
+    - `name`: one of :data:`EXAMPLES` (e.g. ``"zhao2023-fig4"``); anything else raises
+      :class:`InputError` with the closest name.
+
+    **Returns:** the file's text, ready for :func:`parse_config` after ``tomllib.loads``.
+    """
     if name not in EXAMPLES:
         raise InputError("--example", f"unknown example '{name}'" + suggest(name, EXAMPLES)
                          + f"; choose one of {', '.join(EXAMPLES)}")
@@ -223,7 +251,18 @@ def example_text(name: str) -> str:
 
 def apply_set(raw: dict[str, Any], sets) -> dict[str, Any]:
     """Apply ``NAME=VALUE`` overrides. NAME is ``table.key`` (``sweep.K_Rp.num``) or a bare
-    parameter name, which means ``model.NAME`` and un-sweeps it if it was swept."""
+    parameter name, which means ``model.NAME`` and un-sweeps it if it was swept.
+
+    A bare ``[simulate]`` key (``dt``, ``duration``, ...) means ``simulate.NAME``. VALUE
+    is read as a TOML value; a bare word that is not valid TOML is taken as a string.
+
+    **Arguments:**
+
+    - `raw`: the parsed config document (not modified).
+    - `sets`: iterable of ``NAME=VALUE`` strings, applied in order (later ones win).
+
+    **Returns:** a modified deep copy of `raw` (not yet validated).
+    """
     raw = copy.deepcopy(raw)
     for item in sets:
         if "=" not in item:

@@ -51,7 +51,16 @@ class ChunkPlan:
 
 
 def plan_chunks(shape: tuple[int, ...], target_points: int) -> ChunkPlan:
-    """Blocks of at most `target_points` points: whole trailing dims first, then a slab."""
+    """Blocks of at most `target_points` points: whole trailing dims first, then a slab.
+
+    **Arguments:**
+
+    - `shape`: the grid's shape, one length per swept parameter in grid order
+      (:attr:`SweepConfig.shape`).
+    - `target_points`: largest number of grid points per chunk (values below 1 count as 1).
+
+    **Returns:** :class:`ChunkPlan` with the grid shape and the chunk shape.
+    """
     chunks = [1] * len(shape)
     budget = max(1, int(target_points))
     for i in reversed(range(len(shape))):
@@ -108,6 +117,19 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
 
     Blocks smaller than a full chunk (at the grid's edges) are padded to the full size
     so that every chunk reuses one compiled kernel, then trimmed.
+
+    **Arguments:**
+
+    - `run_dir`: the run directory, whose store was created by :func:`run_sweep` (shared
+      by every worker).
+    - `raw_config`: the raw config document (:attr:`SweepConfig.raw`, overrides applied);
+      re-validated here so that a task is self-contained.
+    - `chunks`: the chunk shape of the run (:attr:`ChunkPlan.chunks`), one entry per
+      grid dimension.
+    - `chunk_id`: index of the chunk, in C order over the chunk grid
+      (0 .. :attr:`ChunkPlan.count` - 1).
+
+    **Returns:** the number of grid points written (the chunk's unpadded size).
     """
     run_dir = Path(run_dir)
     cfg = parse_config(raw_config)

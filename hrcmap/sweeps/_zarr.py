@@ -63,5 +63,14 @@ def done_chunks(run_dir: Path) -> set[int]:
 
 
 def open_store(run_dir: Path) -> xr.Dataset:
-    """Open a run's dataset lazily."""
+    """Open a run's dataset lazily.
+
+    **Arguments:**
+
+    - `run_dir`: the run directory (str or :class:`~pathlib.Path`) holding ``sweep.zarr``.
+
+    **Returns:** :class:`xarray.Dataset` backed by dask, one dimension per swept parameter
+    (its values as coordinates); variables of unfinished chunks hold their fill values
+    (NaN, -1 or False).
+    """
     return xr.open_zarr(Path(run_dir) / STORE, consolidated=False)

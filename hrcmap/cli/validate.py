@@ -1,0 +1,85 @@
+"""``hrcmap validate``: chosen sweep points, or the assembly example, on a UR5 in MuJoCo.
+
+    hrcmap validate RUN_DIR [--points auto|K_Rp=..,K_Rf=..;...] [--controller osc|velocity]
+                    [--rate 500|1000] [--mass-scale S] [--noise N] [--bias N]
+                    [--grip-damping B] [--no-render] --out DIR
+    hrcmap validate --example ur5-assembly [--rate 500|1000] --out DIR
+
+Bad input raises :class:`hrcmap.InputError`, which the ``hrcmap`` group prints as one
+line and turns into exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from .._errors import InputError
+
+__all__ = ["command"]
+
+
+@click.command("validate")
+@click.argument("run_dir", required=False, type=click.Path(file_okay=False))
+@click.option("--points", default="auto", show_default=True,
+              help="'auto' or 'NAME=V,NAME=V;NAME=V,...' (every swept parameter, in range).")
+@click.option("--controller", default="osc", show_default=True,
+              help="osc (computed torque, design eq. 2) or velocity (speed control, 1.6).")
+@click.option("--rate", default=None,
+              help="control rate in Hz (500, 1000); default 1000, 500 for --example.")
+@click.option("--mass-scale", default=1.0, show_default=True, type=float,
+              help="scale the controller's link masses (a deliberately wrong model).")
+@click.option("--noise", default=0.0, show_default=True, type=float,
+              help="force-sensor noise standard deviation (N).")
+@click.option("--bias", default=0.0, show_default=True, type=float,
+              help="force-sensor bias after the tare (N, every axis).")
+@click.option("--grip-damping", default=0.0, show_default=True, type=float,
+              help="damping b_HR of the hand's grip (N s/m).")
+@click.option("--example", default=None, help="run a named example instead: ur5-assembly.")
+@click.option("--no-render", is_flag=True, help="skip the rendered frame.")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="output directory.")
+def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_damping, example,
+            no_render, out_dir):
+    """Validate sweep points (or run an example) on a simulated UR5 in MuJoCo."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise InputError("validate", "needs MuJoCo: pip install 'hrcmap[mujoco]'") from None
+    from ..validation._controllers import check_controller, check_rate
+
+    check_controller(controller)
+    rate = check_rate(rate if rate is not None else (500 if example else 1000))
+    for name, val, lo in (("mass-scale", mass_scale, 0.0), ("noise", noise, -1e-300),
+                          ("grip-damping", grip_damping, -1e-300)):
+        if not val == val or val <= lo:  # NaN or out of range
+            raise InputError(name, f"must be {'positive' if lo == 0 else 'non-negative'}, "
+                                   f"got {val}")
+    if example is not None:
+        from ..validation._assembly import EXAMPLES, run_assembly
+
+        if example not in EXAMPLES:
+            raise InputError("example", f"unknown example '{example}'; choose one of "
+                                        f"{', '.join(EXAMPLES)}")
+        if run_dir is not None:
+            raise InputError("RUN_DIR", "give either RUN_DIR or --example, not both")
+        res = run_assembly(out_dir, rate=rate, progress=lambda s: click.echo(s, err=True))
+        for r in res:
+            click.echo(f"{r['task']}: completed={r['completed']} time={r['time_s']:.2f} s "
+                       f"peak force={r['peak_force_N']:.1f} N")
+        return
+    if run_dir is None:
+        raise InputError("RUN_DIR", "give a sweep run directory (or --example ur5-assembly)")
+    from ..validation._validate import validate_run
+
+    recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
+                        mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
+                        render=not no_render, progress=lambda s: click.echo(s, err=True))
+    for r in recs:
+        red, mj = r["reduced"], r["mujoco"]
+        click.echo(json.dumps({"label": r["label"], "point": r["point"],
+                               "reduced_stable": red["stable"], "mujoco_stable": mj["stable"],
+                               "agree": r["agree"]}))
+    click.echo(f"{sum(r['agree'] for r in recs)}/{len(recs)} points agree; "
+               f"wrote {out_dir}/validation.json")

@@ -1,0 +1,70 @@
+"""Validation of the reduced model on a simulated UR5 in MuJoCo (design.md sections 1.6, 4).
+
+Public API:
+
+- :func:`ur5_mjcf`, :func:`build_ur5`, :func:`dh_fk`: the UR5 generated from its DH table.
+- :class:`OSCController`, :class:`VelocityController`, :class:`Ur5Rig`: the two controllers
+  (design.md eq. 2 by computed torque; the speed-control law of section 1.6) and the loop.
+- :class:`SimHand`, :class:`ForceSensor`: the human arm of eq. 3 and the flange sensor.
+- :func:`wall_mjcf`, :func:`peg_hole_mjcf`, :data:`CONTACT`: environments with contact.
+- :func:`validate_point`, :func:`validate_run`, :func:`load_run`, :func:`pick_points`,
+  :func:`velocity_chatter`: point validation (``hrcmap validate``).
+- :func:`run_assembly`: the two UR5 assembly experiments (``hrcmap validate --example``).
+
+Requires ``mujoco>=4.0.1`` (the ``mujoco`` extra).
+"""
+
+from ._assembly import EXAMPLES, beam_insertion, pin_press, run_assembly
+from ._controllers import (
+    OSCController,
+    Ur5Rig,
+    VelocityController,
+    axis_gains,
+    velocity_law_matrices,
+)
+from ._environment import CONTACT, peg_hole_mjcf, wall_mjcf
+from ._hand import ForceSensor, SimHand
+from ._ur5 import HOME_Q, build_ur5, dh_fk, ur5_mjcf
+from ._validate import (
+    TOLERANCES,
+    fit_growth,
+    load_run,
+    parse_points,
+    pick_points,
+    simulate_mujoco,
+    simulate_reduced,
+    validate_point,
+    validate_run,
+    velocity_chatter,
+)
+
+__all__ = [
+    "EXAMPLES",
+    "beam_insertion",
+    "pin_press",
+    "run_assembly",
+    "OSCController",
+    "Ur5Rig",
+    "VelocityController",
+    "axis_gains",
+    "velocity_law_matrices",
+    "CONTACT",
+    "peg_hole_mjcf",
+    "wall_mjcf",
+    "ForceSensor",
+    "SimHand",
+    "HOME_Q",
+    "build_ur5",
+    "dh_fk",
+    "ur5_mjcf",
+    "TOLERANCES",
+    "fit_growth",
+    "load_run",
+    "parse_points",
+    "pick_points",
+    "simulate_mujoco",
+    "simulate_reduced",
+    "validate_point",
+    "validate_run",
+    "velocity_chatter",
+]

@@ -1,0 +1,86 @@
+"""Environments with contact for the UR5: a wall, a square hole of set clearance, a beam.
+
+All contact parameters are stated here (and in the README) and used by every geom these
+functions emit:
+
+- ``solref = (0.004, 1.0)``: contact time constant 4 ms (eight physics steps, the
+  smallest MuJoCo recommends being at least twice the timestep), critical damping.
+- ``solimp = (0.95, 0.99, 0.0005)``: impedance rising from 0.95 to 0.99 over 0.5 mm of
+  penetration, so a resting contact penetrates well below 0.1 mm.
+- ``friction = (0.3, 0.005, 0.0001)`` (steel on steel, lubricated), ``condim = 3``, elliptic
+  cones (:mod:`._ur5`), ``margin = 0``.
+- Geom classes: environment geoms have ``contype=1 conaffinity=2``, tool geoms
+  ``contype=2 conaffinity=1`` and workpieces ``contype=3 conaffinity=3``, so the tool
+  and workpieces touch the environment and each other, environment geoms never collide
+  with each other, and the robot's links collide with nothing.
+
+The hole is square (four boxes around a square opening, side = peg side + 2 clearance):
+box-box contacts are exact in MuJoCo, where a cylinder in a polygonal ring would add a
+faceting error of its own.
+"""
+
+from __future__ import annotations
+
+__all__ = ["CONTACT", "ENV_CLASS", "TOOL_CLASS", "PAYLOAD_CLASS", "wall_mjcf", "peg_hole_mjcf",
+           "box_mjcf"]
+
+CONTACT = {
+    "solref": (0.004, 1.0),
+    "solimp": (0.95, 0.99, 0.0005),
+    "friction": (0.3, 0.005, 0.0001),
+    "condim": 3,
+    "margin": 0.0,
+}
+ENV_CLASS = 'contype="1" conaffinity="2"'
+TOOL_CLASS = 'contype="2" conaffinity="1"'
+PAYLOAD_CLASS = 'contype="3" conaffinity="3"'
+
+
+def _contact_attrs() -> str:
+    c = CONTACT
+    return (f'solref="{c["solref"][0]} {c["solref"][1]}" '
+            f'solimp="{" ".join(str(v) for v in c["solimp"])}" '
+            f'friction="{" ".join(str(v) for v in c["friction"])}" condim="{c["condim"]}" '
+            f'margin="{c["margin"]}"')
+
+
+def box_mjcf(name: str, pos, half, *, rgba="0.5 0.5 0.5 1", tool: bool = False,
+             payload: bool = False) -> str:
+    """One box geom (half-sizes `half`, m) with the stated contact parameters.
+
+    `tool`: a tool geom; `payload`: a workpiece, which collides with the tool and the
+    environment.
+    """
+    cls = PAYLOAD_CLASS if payload else TOOL_CLASS if tool else ENV_CLASS
+    p = " ".join(f"{v:.17g}" for v in pos)
+    h = " ".join(f"{v:.17g}" for v in half)
+    return (f'<geom name="{name}" type="box" pos="{p}" size="{h}" rgba="{rgba}" {cls} '
+            f'{_contact_attrs()}/>')
+
+
+def wall_mjcf(x: float, *, y: float = 0.0, z: float = 0.3, thickness: float = 0.02,
+              name: str = "wall") -> str:
+    """A wall whose surface is the plane world-x = `x`, facing -x (the robot's side)."""
+    return box_mjcf(name, (x + thickness, y, z), (thickness, 0.4, 0.4),
+                    rgba="0.7 0.7 0.75 0.6")
+
+
+def peg_hole_mjcf(center, *, peg_half: float, clearance: float, depth: float = 0.03,
+                  outer: float = 0.06, name: str = "hole") -> str:
+    """A square through-hole for a square peg of half-side `peg_half` (m).
+
+    The opening has half-side ``peg_half + clearance``: `clearance` is the gap on each
+    side (the radial clearance). `center` is the centre of the hole's top face; the
+    hole's axis is world z and its four walls are `depth` tall.
+    """
+    cx, cy, top = center
+    h = peg_half + clearance
+    w = (outer - h) / 2.0           # half-width of each wall
+    zc = top - depth / 2.0
+    parts = [
+        box_mjcf(f"{name}_xp", (cx + h + w, cy, zc), (w, outer, depth / 2)),
+        box_mjcf(f"{name}_xm", (cx - h - w, cy, zc), (w, outer, depth / 2)),
+        box_mjcf(f"{name}_yp", (cx, cy + h + w, zc), (h, w, depth / 2)),
+        box_mjcf(f"{name}_ym", (cx, cy - h - w, zc), (h, w, depth / 2)),
+    ]
+    return "".join(parts)

@@ -1,0 +1,42 @@
+"""The two UR5 assembly workflows of design.md 1.6 (issue 4)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip("mujoco")
+
+from hrcmap.validation import beam_insertion, pin_press, run_assembly  # noqa: E402
+from hrcmap.validation._assembly import CLEARANCE  # noqa: E402
+
+
+def test_pin_press_reaches_80N_then_holds():
+    r = pin_press(rate=500)
+    assert r["completed"]
+    assert r["peak_force_N"] >= 80.0
+    assert r["peak_force_N"] < 90.0            # the switch to Mode I does not overshoot much
+    assert [p[1] for p in r["phases"]] == ["press (IV)", "hold (I)"]
+    assert r["hold_drift_mm"] < 0.1
+
+
+def test_beam_insertion_completes_at_stated_clearance():
+    r = beam_insertion(CLEARANCE, rate=500, t_max=40.0)
+    assert r["completed"], r
+    names = [p[1] for p in r["phases"]]
+    assert names == ["dock", "grasp", "lift", "drag", "transport", "insert", "done"]
+    assert r["peak_force_by_phase_N"]["insert"] < 10.0
+    json.dumps(r)
+
+
+def test_run_assembly_writes_json(tmp_path, monkeypatch):
+    import hrcmap.validation._assembly as asm
+
+    monkeypatch.setattr(asm, "beam_insertion", lambda *a, **k: {"task": "beam insertion",
+                                                               "completed": True,
+                                                               "time_s": 1.0,
+                                                               "peak_force_N": 1.0})
+    res = run_assembly(tmp_path, rate=500)
+    assert len(res) == 2
+    assert json.loads((tmp_path / "assembly.json").read_text())[1]["completed"]

@@ -18,7 +18,8 @@ from .._errors import InputError
 __all__ = ["cli", "main"]
 
 #: Sub-command modules; each defines a click object named ``command``.
-_COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg"]
+_COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg",
+                    "report", "reproduce"]
 
 
 class _Group(click.Group):

@@ -50,22 +50,9 @@ def _write_atomic(out: Path, records: list) -> Path:
 
 def _certify_run_dir(run_dir: Path, periods, law: str, quiet: bool) -> None:
     """Add ``certified``, ``decay_rate`` (and ``max_stable_period``) to RUN_DIR/sweep.zarr."""
-    from ..analysis._lmi import certify_points
-    from ..sweeps._augment import augment_run
+    from ..sweeps import certify_run
 
-    variables = {
-        "certified": ("bool", "", "a float64-verified Lyapunov certificate exists (design 3)"),
-        "decay_rate": ("float64", "1/s", "certified decay rate alpha (NaN: not certified)"),
-    }
-    if periods is not None:
-        variables["max_stable_period"] = (
-            "float64", "s", f"largest candidate sample period with a verified ZOH certificate "
-                            f"({law} law; candidates {', '.join(f'{h:g}' for h in periods)})")
-
-    def compute(values, cfg):
-        return certify_points(values, environment=cfg.environment, periods=periods, law=law)
-
-    ds = augment_run(run_dir, compute, variables, progress=not quiet)
+    ds = certify_run(run_dir, periods=periods, law=law, progress=not quiet)
     if not quiet:
         stable = ds["stable"].values
         cert = ds["certified"].values

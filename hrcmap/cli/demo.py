@@ -1,8 +1,7 @@
-"""``hrcmap demo``: the main job on the built-in defaults (a sweep plus its maps)."""
+"""``hrcmap demo``: the main job on the built-in defaults (the zhao2023 reproduction)."""
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import click
@@ -13,14 +12,12 @@ __all__ = ["command"]
 @click.command("demo")
 @click.option("--out", default="runs/demo", show_default=True,
               type=click.Path(file_okay=False, path_type=Path))
-def command(out):
-    """Run the zhao2023-fig4 sweep (resuming it if present) and draw its maps."""
-    from ..reports import plot_map
-    from ..sweeps import example_text, parse_config, run_sweep
+@click.option("--quick", is_flag=True, help="reduced grids (seconds instead of a minute)")
+def command(out, quick):
+    """Reproduce Zhao et al. 2023 on the built-in defaults: the sweeps, certificates,
+    MuJoCo validation of chosen points, and one HTML + PDF report (resumed if present)."""
+    from ..reports import reproduce_zhao2023
 
-    cfg = parse_config(tomllib.loads(example_text("zhao2023-fig4")))
-    run_dir = out / "zhao2023-fig4"
-    ds = run_sweep(cfg, run_dir, resume=(run_dir / "manifest.json").exists())
-    for var in ("stable", "spectral_abscissa", "force_eq", "force_peak"):
-        click.echo(f"wrote {plot_map(ds, var, out / f'{var}.png')}")
-    click.echo(f"run: {run_dir}")
+    paths = reproduce_zhao2023(out / "zhao2023", quick=quick, progress=click.echo)
+    click.echo(f"report: {paths['html']}")
+    click.echo(f"report: {paths['pdf']}")

@@ -35,7 +35,18 @@ def _values(ds, variable):
 
 
 def map_figure(ds, variable: str):
-    """Build the figure of `variable` (a matplotlib Figure). Fails clearly on bad input."""
+    """Build the figure of `variable` (a matplotlib Figure). Fails clearly on bad input.
+
+    **Arguments:**
+
+    - `ds`: a run's dataset (:func:`hrcmap.sweeps.open_run`) with one or two swept
+      dimensions of size > 1.
+    - `variable`: the data variable to draw; the exact stability boundary, the paper's
+      criterion boundary and the mode regions are overlaid where present.
+
+    **Returns:** a matplotlib Figure. **Raises:** :class:`hrcmap.InputError` for an
+    unknown variable or a wrong number of swept dimensions.
+    """
     if variable not in ds.data_vars:
         raise InputError("VARIABLE", f"'{variable}' is not in the run"
                          + suggest(variable, list(ds.data_vars))
@@ -101,7 +112,11 @@ def map_figure(ds, variable: str):
 
 
 def plot_map(ds, variable: str, out: str | Path) -> Path:
-    """Write the map of `variable` to `out` (format from the suffix)."""
+    """Write the map of `variable` to `out` (format from the suffix).
+
+    **Arguments:** `ds` and `variable` as :func:`map_figure`; `out`: a ``.png``, ``.pdf``
+    or ``.svg`` file name. **Returns:** the path written.
+    """
     out = Path(out)
     if out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise InputError("--out", "use a .png, .pdf or .svg file name")

@@ -6,14 +6,17 @@ Public API:
 - :func:`run_sweep`: run or resume a sweep into a run directory (local or Dask).
 - :func:`open_run`: the stored dataset of a run (xarray, lazily loaded).
 - :data:`KINDS`: the model kinds a sweep can run.
+- :func:`augment_run`, :func:`certify_run`: add per-point variables to a finished run.
 """
 
+from ._augment import augment_run, certify_run
 from ._config import EXAMPLES, SweepConfig, apply_set, example_text, load_config, parse_config
 from ._kinds import KINDS
 from ._run import ChunkPlan, plan_chunks, run_chunk, run_sweep
 from ._zarr import open_store as open_run
 
 __all__ = [
-    "EXAMPLES", "SweepConfig", "apply_set", "example_text", "load_config", "parse_config",
+    "augment_run", "certify_run", "EXAMPLES", "SweepConfig", "apply_set", "example_text",
+    "load_config", "parse_config",
     "KINDS", "ChunkPlan", "plan_chunks", "run_chunk", "run_sweep", "open_run",
 ]

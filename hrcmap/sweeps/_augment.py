@@ -21,7 +21,7 @@ from ._kinds import point_values
 from ._run import MANIFEST, ChunkPlan, _chunk_inputs
 from ._zarr import _FILL, STORE, open_store
 
-__all__ = ["augment_run"]
+__all__ = ["augment_run", "certify_run"]
 
 
 def augment_run(run_dir: str | Path, compute: Callable[[dict, object], dict[str, np.ndarray]],
@@ -34,6 +34,7 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, object], dict[str,
     - `compute`: ``compute(values, cfg) -> {name: flat array}``, with `values` every
       parameter's flat per-point array and `cfg` the run's :class:`SweepConfig`.
     - `variables`: name -> (dtype, unit, description) of what `compute` returns.
+    - `progress`: show a progress bar over the run's chunks.
 
     **Returns:** the run's dataset, reopened.
     """
@@ -66,3 +67,36 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, object], dict[str,
         part.to_zarr(run_dir / STORE, region=dict(zip(cfg.dims, region, strict=True)),
                      consolidated=False)
     return open_store(run_dir)
+
+
+def certify_run(run_dir: str | Path, periods=None, law: str = "acceleration",
+                progress: bool = True) -> xr.Dataset:
+    """Add per-point certificates to a run: ``certified``, ``decay_rate`` and, with
+    `periods`, ``max_stable_period`` (design.md 3; :func:`hrcmap.analysis.certify_points`).
+
+    **Arguments:**
+
+    - `run_dir`: a complete coupled-model run.
+    - `periods`: increasing candidate sample periods (s), or None for continuous time only.
+    - `law`: ``"acceleration"`` (Z23 eq. 2 held over a period) or ``"velocity"`` (the UR5
+      speed law of design.md 1.6) for the sampled-data model.
+    - `progress`: show a progress bar.
+
+    **Returns:** the run's dataset with the new variables.
+    """
+    from ..analysis import certify_points
+
+    variables = {
+        "certified": ("bool", "", "a float64-verified Lyapunov certificate exists (design 3)"),
+        "decay_rate": ("float64", "1/s", "certified decay rate alpha (NaN: not certified)"),
+    }
+    if periods is not None:
+        periods = np.asarray(periods, dtype=float)
+        variables["max_stable_period"] = (
+            "float64", "s", f"largest candidate sample period with a verified ZOH certificate "
+                            f"({law} law; candidates {', '.join(f'{h:g}' for h in periods)})")
+
+    def compute(values, cfg):
+        return certify_points(values, environment=cfg.environment, periods=periods, law=law)
+
+    return augment_run(run_dir, compute, variables, progress=progress)

@@ -48,7 +48,8 @@ _TOP = ("model", "sweep", "simulate", "certify")
 _MODEL_META = ("kind", "environment")
 _SIM_KEYS = ("duration", "dt", "scenario", "integrator", "decimate")
 _SWEEP_KEYS = ("start", "stop", "num", "values", "log")
-EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8")
+EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8", "jlassi2014-chatter",
+            "jlassi2014-lqr")
 
 
 def _kinds() -> dict[str, Any]:
@@ -180,7 +181,8 @@ def parse_config(raw: dict[str, Any]) -> SweepConfig:
     kspec.validate(fixed, axes)
     sim = raw.get("simulate")
     if sim is not None:
-        sim = _simulate_table(sim, kind)
+        sim = (_simulate_table(sim, kind) if kspec.options is None
+               else kspec.check_options(sim))
     return SweepConfig(kind=kind, environment=str(environment), fixed=fixed, axes=axes,
                        simulate=sim, raw=raw)
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, suggest
 from ..analysis._stability import ANALYSIS_VARIABLES, analyze
 from ..sim._params import (
     MODEL_FIELDS,
@@ -44,6 +44,9 @@ class KindSpec:
     variables: Callable[[Any], dict[str, tuple[str, str, str]]]  # name -> (dtype, unit, doc)
     evaluate: Callable[[dict[str, np.ndarray], Any], dict[str, np.ndarray]]
     chunk_points: Callable[[Any], int]
+    #: For kinds whose [simulate] table holds free options: their names and defaults.
+    options: dict[str, Any] | None = None
+    check_options: Callable[[dict], dict] | None = None
 
 
 def _dtype(name: str) -> str:
@@ -117,6 +120,79 @@ def _coupled_chunk_points(cfg) -> int:
     return 1 << 13 if cfg.simulate is not None else 1 << 18
 
 
+class _Spec:
+    """A registry entry built from a module's SWEEP_PARAMETERS tuple (default, lo, hi, doc)."""
+
+    def __init__(self, name, default, lo, hi, doc, positive):
+        self.name, self.default, self.lo, self.hi, self.doc = name, default, lo, hi, doc
+        self.positive = positive
+
+
+def _module_kind(name: str, module_name: str, positive: set[str], chunk: int,
+                 integer: set[str] = frozenset()) -> KindSpec:
+    """A sweep kind from a simulator module exposing SWEEP_PARAMETERS / SWEEP_OUTPUTS /
+    evaluate_sweep (hrcmap.sim.otg, hrcmap.sim.penducobot)."""
+    import importlib
+
+    mod = importlib.import_module(module_name)
+    params = {k: _Spec(k, *v, positive=k in positive) for k, v in mod.SWEEP_PARAMETERS.items()}
+    options = dict(mod._SWEEP_OPTIONS)
+
+    def check(values: dict, field: str) -> None:
+        for k, v in values.items():
+            spec = params[k]
+            arr = np.asarray(v, dtype=float)
+            f = f"{field}.{k}" if field == "model" else f"sweep.{k}"
+            if not np.all(np.isfinite(arr)):
+                raise InputError(f, "must be finite")
+            low_bad = (arr <= spec.lo) if spec.positive else (arr < spec.lo)
+            if np.any(low_bad | (arr > spec.hi)):
+                rel = ">" if spec.positive else ">="
+                raise InputError(f, f"must be {rel} {spec.lo:g} and <= {spec.hi:g}: {spec.doc}")
+            if k in integer and np.any(arr != np.round(arr)):
+                raise InputError(f, "must be a whole number")
+
+    def validate(fixed: dict, axes: dict) -> None:
+        check(fixed, "model")
+        check(axes, "sweep")
+        if "hysteresis" in params:  # the fall threshold f_th - hysteresis must stay >= 0
+            lo = lambda k: np.min(axes[k]) if k in axes else fixed.get(k, params[k].default)  # noqa: E731
+            hi = lambda k: np.max(axes[k]) if k in axes else fixed.get(k, params[k].default)  # noqa: E731
+            if hi("hysteresis") > lo("f_th"):
+                raise InputError("sweep.hysteresis" if "hysteresis" in axes
+                                 else "model.hysteresis",
+                                 "must not exceed f_th (the fall threshold f_th - hysteresis "
+                                 "would be negative)")
+
+    def check_options(sim: dict) -> dict:
+        if not isinstance(sim, dict):
+            raise InputError("simulate", "must be a table")
+        for k, v in sim.items():
+            if k not in options:
+                raise InputError(f"simulate.{k}", f"unknown option for kind '{name}'"
+                                 + suggest(k, options) + f"; options: {', '.join(options)}")
+            if isinstance(options[k], float) and (isinstance(v, bool)
+                                                  or not isinstance(v, int | float)
+                                                  or not np.isfinite(v) or v <= 0):
+                raise InputError(f"simulate.{k}", "must be a positive finite number")
+        return {**options, **sim}
+
+    def variables(cfg) -> dict[str, tuple[str, str, str]]:
+        return {k: ("float64", u, d) for k, (u, d) in mod.SWEEP_OUTPUTS.items()}
+
+    def evaluate(swept: dict[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
+        n = len(next(iter(swept.values())))
+        values = {k: np.full(n, float(cfg.fixed.get(k, s.default))) for k, s in params.items()}
+        values.update({k: np.asarray(v, dtype=float) for k, v in swept.items()})
+        opts = dict(cfg.simulate) if cfg.simulate is not None else {}
+        out = mod.evaluate_sweep(values, opts)
+        return {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
+
+    return KindSpec(name=name, parameters=params, validate=validate, variables=variables,
+                    evaluate=evaluate, chunk_points=lambda cfg: chunk, options=options,
+                    check_options=check_options)
+
+
 KINDS: dict[str, KindSpec] = {
     "coupled": KindSpec(
         name="coupled",
@@ -126,4 +202,8 @@ KINDS: dict[str, KindSpec] = {
         evaluate=_coupled_evaluate,
         chunk_points=_coupled_chunk_points,
     ),
+    "otg": _module_kind("otg", "hrcmap.sim.otg", chunk=64, integer={"n_seeds"},
+                        positive={"eps_r", "eps_f", "V0", "period", "n_seeds"}),
+    "penducobot": _module_kind("penducobot", "hrcmap.sim.penducobot", chunk=32, integer={"frame"},
+                               positive={"r", "g", "eps_r", "eps_f", "V0", "period"}),
 }

@@ -105,7 +105,28 @@ class _Logger:
 
 def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: float = 60.0,
                    est_error=(3e-4, -2e-4), frame_path=None) -> dict:
-    """Pick up, drag, transport and insert the 2 kg beam (module docstring)."""
+    """Pick up, drag, transport and insert the 2 kg beam (module docstring).
+
+    The support-beam experiment of design.md section 1.6 (Z23 section 5) under the
+    velocity law, with the switching rules of section 1.5 as its phases.
+
+    **Arguments:**
+
+    - `clearance`: radial clearance of the square hole, the gap on each side (m);
+      default :data:`CLEARANCE` (0.5 mm, the smallest that completes).
+    - `rate`: control rate (Hz), a divisor of the 2000 Hz physics rate.
+    - `t_max`: simulated time (s) after which the task is abandoned as not completed.
+    - `est_error`: ``(dx, dy)`` error of the estimated hole centre that the transport and
+      insertion phases aim at, relative to the true centre (m); default (0.3, -0.2) mm,
+      about the UR5's absolute accuracy.
+    - `frame_path`: PNG path for one rendered frame of the final state
+      (:func:`._validate.render_frame`, reported under ``"render"``); None renders nothing.
+
+    **Returns:** ``{"task", "completed", "time_s", "peak_force_N", "clearance_mm",
+    "estimate_error_mm", "beam_offset_in_hole_mm", "phases", "peak_force_by_phase_N",
+    "rate", "real_time_factor"}`` (plus ``"render"``); ``phases`` lists ``(t, name)``
+    of each phase's start, forces are the tared sensor's.
+    """
     tcp0 = _home_tcp()
     bx, by, bz = BEAM_HALF
     top = tcp0[2] - 0.02                      # the beam's top, 2 cm below the tool
@@ -283,7 +304,25 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
 
 def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
               c_fit: float = 200.0, t_max: float = 20.0) -> dict:
-    """Interference-fit pin pushed in Mode IV to `F_req`, then Mode I (module docstring)."""
+    """Interference-fit pin pushed in Mode IV to `F_req`, then Mode I (module docstring).
+
+    The pin experiment of design.md section 1.6 (Z23 section 5): the force-requirement
+    rule of section 1.5 switches IV -> I.
+
+    **Arguments:**
+
+    - `rate`: control rate (Hz), a divisor of the 2000 Hz physics rate.
+    - `F_req`: the required force (N) of the tared sensor's z reading that ends Mode IV.
+    - `k_fit`: stiffness of the fit's resisting force per depth of insertion (N/m).
+    - `c_fit`: viscous coefficient of the fit on the insertion speed (N s/m).
+    - `t_max`: simulated time (s) after which the run stops, whether or not `F_req` was
+      reached.
+
+    **Returns:** ``{"task", "completed", "time_s", "time_to_force_s", "peak_force_N",
+    "hold_force_N", "depth_mm", "hold_drift_mm", "phases", "rate", "real_time_factor"}``;
+    ``hold_force_N`` is the ``[min, max]`` of the z force over the hold after its first
+    0.2 s, ``time_to_force_s`` NaN when `F_req` was not reached.
+    """
     tcp0 = _home_tcp()
     entry = tcp0[2] - 0.01                    # the pin's tip is 1 cm above the fit
     pin = ('<geom name="pin" type="cylinder" pos="0 0 0.08" size="0.004 0.02" '
@@ -341,7 +380,20 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
 def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
                  progress=None) -> list:
     """``hrcmap validate --example ur5-assembly``: both experiments; writes
-    ``OUT/assembly.json`` and ``OUT/assembly_frame.png``. **Returns:** the two results."""
+    ``OUT/assembly.json`` and ``OUT/assembly_frame.png``.
+
+    The two UR5 experiments of design.md section 1.6, run in MuJoCo (section 4).
+
+    **Arguments:**
+
+    - `out_dir`: output directory, created if missing; existing files are overwritten.
+    - `rate`: control rate (Hz) of both experiments, a divisor of 2000.
+    - `clearance`: radial clearance of the beam's hole (m), :func:`beam_insertion`.
+    - `progress`: callable taking one message string per experiment, or None (silent).
+
+    **Returns:** the two results, ``[beam_insertion(...), pin_press(...)]`` (the pin with
+    its defaults besides `rate`).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if progress:

@@ -81,7 +81,21 @@ VEL_HOLD = 20.0
 
 
 def axis_gains(K_nor, theta_mod):
-    """(K_Rp, K_Rf) of a mode angle: K_nor sin(theta), K_nor cos(theta) (Z23 eq. 6)."""
+    """(K_Rp, K_Rf) of a mode angle: K_nor sin(theta), K_nor cos(theta) (Z23 eq. 6).
+
+    The parametrisation of design.md section 1.1 (modes I-IV by the angle).
+
+    **Arguments:**
+
+    - `K_nor`: the gain norm, scalar or array; its unit is that of the law the gains are
+      for (eq. 2: K_Rp in 1/s^2, K_Rf in 1/kg; the velocity law of section 1.6: 1/s and
+      m/(N s)).
+    - `theta_mod`: the mode angle (rad), scalar or array broadcastable with `K_nor`.
+
+    **Returns:** ``(K_Rp, K_Rf)`` as float arrays of the broadcast shape. K_Rp is clipped
+    at 0 (so theta_mod slightly outside [0, pi] gives drag-and-drop rather than a negative
+    stiffness); K_Rf keeps its sign (negative in Mode IV).
+    """
     K_nor = np.asarray(K_nor, dtype=float)
     th = np.asarray(theta_mod, dtype=float)
     return np.maximum(K_nor * np.sin(th), 0.0), K_nor * np.cos(th)
@@ -251,6 +265,21 @@ def velocity_law_matrices(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR, b_HR=0.0):
 
     v_R (1 + K_Rd + K_Rf b) = -K_Rp x_R + K_Rf (-K_HR (x_R + x_H) - b v_H) (+ references),
     v_H' = -K_Hp x_H - K_Hd v_H + K_Hf F, F = -K_HR (x_R + x_H) - b (v_R + v_H).
+
+    This is the speed-control law of design.md section 1.6 (Z23 eq. 33) with the hand of
+    eq. 3 and the coupling sign convention of section 1; the robot's velocity is
+    algebraic (the servo is taken as ideal), so the state has three components.
+
+    **Arguments:**
+
+    - `K_Rp`: the law's position gain (1/s).
+    - `K_Rf`: the law's force gain (m/(N s)); negative in Mode IV.
+    - `K_Rd`: the law's dimensionless damping gain d on the measured velocity (0: none).
+    - `K_Hp`, `K_Hd`, `K_Hf`: the hand's stiffness (1/s^2), damping (1/s) and force gain
+      (1/kg) of design.md eq. 3.
+    - `K_HR`: stiffness of the hand-robot coupling (N/m).
+    - `b_HR`: damping of the hand's grip (N s/m, ``SimHand.b_HR``); default 0, no grip
+      damping in the loop.
 
     **Returns:** the 3x3 matrix A_v (references omitted). Its eigenvalues decide the
     continuous verdict; the sampled law additionally needs K_Rd + K_Rf b < 1.

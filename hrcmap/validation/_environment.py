@@ -60,7 +60,21 @@ def box_mjcf(name: str, pos, half, *, rgba="0.5 0.5 0.5 1", tool: bool = False,
 
 def wall_mjcf(x: float, *, y: float = 0.0, z: float = 0.3, thickness: float = 0.02,
               name: str = "wall") -> str:
-    """A wall whose surface is the plane world-x = `x`, facing -x (the robot's side)."""
+    """A wall whose surface is the plane world-x = `x`, facing -x (the robot's side).
+
+    The wall is one environment box geom (design.md section 4) with the contact
+    parameters of :data:`CONTACT`, 0.8 m by 0.8 m in y and z.
+
+    **Arguments:**
+
+    - `x`: world x of the wall's contact surface (m).
+    - `y`, `z`: world y and z of the wall's centre (m); default 0 and 0.3 m.
+    - `thickness`: half-thickness of the box along x (m); the box spans
+      ``x .. x + 2 thickness``.
+    - `name`: MJCF name of the geom.
+
+    **Returns:** the MJCF ``<geom>`` text, for ``worldbody_extra`` of :func:`ur5_mjcf`.
+    """
     return box_mjcf(name, (x + thickness, y, z), (thickness, 0.4, 0.4),
                     rgba="0.7 0.7 0.75 0.6")
 
@@ -72,6 +86,20 @@ def peg_hole_mjcf(center, *, peg_half: float, clearance: float, depth: float = 0
     The opening has half-side ``peg_half + clearance``: `clearance` is the gap on each
     side (the radial clearance). `center` is the centre of the hole's top face; the
     hole's axis is world z and its four walls are `depth` tall.
+
+    **Arguments:**
+
+    - `center`: ``(x, y, z)`` of the centre of the hole's top face, world frame (m).
+    - `peg_half`: half-side of the square peg (m).
+    - `clearance`: gap between peg and wall on each side (m).
+    - `depth`: height of the walls (m); default 30 mm.
+    - `outer`: half-side of the square block the hole is cut from (m); must exceed
+      ``peg_half + clearance``.
+    - `name`: prefix of the four wall geoms' names (``{name}_xp``, ``_xm``, ``_yp``,
+      ``_ym``).
+
+    **Returns:** the MJCF text of the four environment box geoms (contact parameters
+    :data:`CONTACT`), for ``worldbody_extra`` of :func:`ur5_mjcf`.
     """
     cx, cy, top = center
     h = peg_half + clearance

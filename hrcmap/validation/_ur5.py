@@ -66,7 +66,17 @@ TIMESTEP = 0.0005
 
 
 def dh_fk(q) -> np.ndarray:
-    """Flange pose (4x4 homogeneous) of the UR5 by its DH table (design.md section 4)."""
+    """Flange pose (4x4 homogeneous) of the UR5 by its DH table (design.md section 4).
+
+    **Arguments:**
+
+    - `q`: the six joint angles (rad), any sequence of length 6 (e.g. :data:`HOME_Q`);
+      frames are chained as T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) with the table of
+      the module docstring.
+
+    **Returns:** the 4x4 homogeneous transform of DH frame 6 (the flange site ``ft``) in
+    the base frame, translation in m.
+    """
     T = np.eye(4)
     for i in range(6):
         c, s = math.cos(q[i]), math.sin(q[i])
@@ -110,6 +120,8 @@ def ur5_mjcf(*, mass_scale: float = 1.0, tool_mass: float = 0.05, tool_length: f
     - `gravcomp`: MuJoCo ``gravcomp`` of the robot's bodies (the velocity servo's gravity
       compensation; ``mass_scale`` here makes it wrong on purpose).
     - `timestep`: physics timestep (s).
+    - `option_extra`: MJCF spliced inside the ``<option>`` element (e.g. a ``<flag .../>``
+      child); default none.
 
     **Returns:** the MJCF string.
     """
@@ -222,6 +234,13 @@ def set_servo_gains(m: mujoco.MjModel, ids: Ur5Ids, on: bool) -> None:
 
 def build_ur5(q0=HOME_Q, **kwargs) -> tuple[mujoco.MjModel, mujoco.MjData, Ur5Ids]:
     """Compile :func:`ur5_mjcf` (keyword arguments passed on) and set the pose `q0`.
+
+    **Arguments:**
+
+    - `q0`: initial joint angles (rad), length 6; default :data:`HOME_Q` (tool pointing
+      down in front of the base).
+    - `**kwargs`: passed to :func:`ur5_mjcf` (``mass_scale``, ``tool_mass``, environment
+      MJCF, ...).
 
     **Returns:** ``(model, data, ids)`` with kinematics computed (``mj_forward``).
     """

@@ -116,6 +116,16 @@ def load_run(run_dir) -> tuple:
     Reads ``RUN_DIR/sweep.zarr`` (``xarray.open_zarr``) and the ``[model]`` table of the
     TOML in its ``config_toml`` attribute; scalar numbers not swept are the fixed
     parameters, a string ``environment`` is kept under that key.
+
+    **Arguments:**
+
+    - `run_dir`: directory of a run written by ``hrcmap sweep`` (str or path), holding
+      ``sweep.zarr``.
+
+    **Returns:** ``(ds, fixed)``: the lazily opened dataset and a dict of the fixed model
+    parameters (floats, plus ``"environment"`` when the run set one).
+
+    **Raises:** :class:`InputError` (field ``RUN_DIR``) when there is no sweep store.
     """
     import xarray as xr
 
@@ -147,7 +157,18 @@ def parse_points(text: str, ds) -> list[dict]:
     """Parse ``"K_Rp=1,K_Rf=2;K_Rp=3,K_Rf=-1"`` against the sweep's dimensions.
 
     Every swept dimension must be given, within its range; other model parameters may be
-    overridden. **Raises:** :class:`InputError` (field ``points``).
+    overridden.
+
+    **Arguments:**
+
+    - `text`: the points, separated by ``;``, each a comma-separated list of
+      ``NAME=VALUE`` (the ``--points`` option of ``hrcmap validate``).
+    - `ds`: the sweep's dataset (:func:`load_run`); the dimensions of its ``stable``
+      variable are the swept parameters, and its coordinates give their ranges.
+
+    **Returns:** one ``{name: float}`` dict per point, in the order given.
+
+    **Raises:** :class:`InputError` (field ``points``).
     """
     dims = list(ds["stable"].dims)
     out = []
@@ -181,7 +202,21 @@ def parse_points(text: str, ds) -> list[dict]:
 
 
 def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
-    """The ``auto`` choice of points (module docstring). **Returns:** (label, point) list."""
+    """The ``auto`` choice of points (module docstring; design.md section 4: stable, near a
+    boundary, unstable).
+
+    **Arguments:**
+
+    - `ds`: the sweep's dataset (:func:`load_run`) with the ``stable``,
+      ``spectral_abscissa`` and ``boundary`` variables over the swept grid.
+    - `fixed`: the run's fixed model parameters (:func:`load_run`), used with every grid
+      point to compute the reduced equilibrium x_R,eq that screens the stable picks.
+
+    **Returns:** a list of ``(label, point)``, label one of ``"deep stable"``,
+    ``"near divergence boundary"``, ``"unstable (divergence side)"``, ``"near flutter
+    boundary"``, ``"unstable (flutter side)"`` (those the grid offers), point a
+    ``{dimension: float}`` dict of grid values. Empty when no point qualifies.
+    """
     dims = list(ds["stable"].dims)
     coords = [np.asarray(ds[d].values, dtype=float) for d in dims]
     grids = np.meshgrid(*coords, indexing="ij")
@@ -279,7 +314,21 @@ def simulate_reduced(p: CoupledParams, t, x_R0=0.0, x_H0=0.0, environment="none"
     """The reduced model (design.md 1) from rest at (x_R0, x_H0), sampled at times `t`.
 
     Integrated exactly (matrix exponential of the system augmented by the ramp
-    references). **Returns:** ``{"t", "x_R", "v_R", "x_H", "F"}`` arrays.
+    references x_Rr + v_Rr t, x_Hr + v_Hr t).
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` of one point (scalar leaves).
+    - `t`: sample times (s), shape (n,), starting at the initial state; evenly spaced
+      times reuse one matrix exponential.
+    - `x_R0`, `x_H0`: initial positions of robot and hand (m); both velocities start at 0.
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"``; only ``"spring"`` enters the
+      linear model, ``"wall"`` is integrated out of contact like ``"none"``
+      (:func:`hrcmap.sim._coupled.system_matrices`).
+
+    **Returns:** ``{"t", "x_R", "v_R", "x_H", "F"}``, numpy arrays of shape (n,) (m, m/s,
+    m, N); ``F = -K_HR (x_R + x_H)`` is the force on the robot. Samples after |x_R|
+    exceeds 1e6 m are NaN.
     """
     A, E, e = _system(p, environment)
     Z = np.zeros((9, 9))
@@ -325,6 +374,30 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     0.5 ms after a new velocity command, inside the servo's transient, and a handle's
     inertia (about m / 0.5 ms, 100 N s/m for 50 g) would add to the velocity law's loop
     gain; with the torque controller it is compensated (:mod:`._controllers`).
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` of one point (scalar leaves): K_Rp, K_Rf, K_Rd, x_Rr,
+      v_Rr set the x axis of the controller, the human fields drive :class:`SimHand`.
+    - `duration`: longest simulated time (s); the run ends earlier at the `bound`.
+    - `x_R0`: robot coordinate of the home pose, where the tool starts (m).
+    - `x_H0`: initial hand position (m); the hand starts at rest.
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"``: ``"spring"`` and ``"wall"``
+      add the analytic force of :func:`hrcmap.sim._coupled.environment_force` (with p's
+      K_RE, D_RE, x_Er) to the hand's at the tcp; no MuJoCo contact geom is added.
+    - `controller`: ``"osc"`` (computed torque, design.md eq. 2) or ``"velocity"`` (the
+      speed control of design.md section 1.6).
+    - `rate`: control rate (Hz), a divisor of the 2000 Hz physics rate.
+    - `mass_scale`: link-mass error of the controller's model (1: exact).
+    - `noise_std`: standard deviation of the sensor's Gaussian force noise (N).
+    - `bias`: constant force bias of the sensor after the tare (N, scalar or 3-vector).
+    - `b_HR`: damping of the hand's grip (N s/m); 0 matches the reduced model.
+    - `d_vel`: dimensionless damping d of the velocity law (unused by ``"osc"``).
+    - `seed`: seed of the sensor noise.
+    - `attached`: False detaches the hand (F = 0), for hold tests.
+    - `bound`: distance of the tool from its start (m) at which the run counts as
+      diverged and stops; default :data:`BOUND`.
+    - `tool_mass`: mass of the handle beyond the sensor (kg); default 0.
 
     **Returns:** ``{"t", "x_R", "v_R", "x_H", "F", "f_meas", "tau_max_frac", "diverged",
     "real_time_factor"}``; ``F`` is the force applied by the hand, ``f_meas`` the tared
@@ -383,7 +456,24 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
 
 # -- summaries and comparison -------------------------------------------------------------
 def fit_growth(t, y, diverged: bool = False) -> tuple[float, bool]:
-    """Growth rate of the envelope of `y` (module docstring). **Returns:** (rate, settled)."""
+    """Growth rate of the envelope of `y` (module docstring, "Summaries").
+
+    A least-squares fit of log |y| against t over the second half of the record (over
+    its local maxima only, when there are at least three).
+
+    **Arguments:**
+
+    - `t`: sample times (s), shape (n,).
+    - `y`: the signal, same shape (the robot's velocity minus its steady value, m/s, in
+      :func:`summarise`); non-finite samples are dropped.
+    - `diverged`: the run left the bound or blew up: it is then never settled, and the
+      amplitude floor of :data:`TOLERANCES` is not applied.
+
+    **Returns:** ``(rate, settled)``: the fitted slope (1/s; NaN with fewer than 8 finite
+    samples, with fewer than two positive ones, or below the amplitude floor) and whether
+    the run settles (slope below ``TOLERANCES["settle_growth_per_s"]`` or below the
+    floor, and not `diverged`).
+    """
     t = np.asarray(t, dtype=float)
     a = np.abs(np.asarray(y, dtype=float))
     ok = np.isfinite(a)
@@ -440,6 +530,9 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
                    duration=None, label="point", keep_runs=False) -> dict:
     """Run one point on MuJoCo and on the reduced model; the ``validation.json`` record.
 
+    The comparison of design.md section 4: the verdict and the equilibrium force of the
+    reduced model against the UR5's, with the tolerances of :data:`TOLERANCES`.
+
     **Arguments:**
 
     - `point`, `fixed`: parameter values (the point's override the fixed ones); names as
@@ -447,6 +540,8 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     - `controller`, `rate`, `mass_scale`, `noise_std`, `bias`, `b_HR`, `d_vel`: the MuJoCo
       set-up (:func:`simulate_mujoco`).
     - `duration`: simulated seconds (default from the reduced model, module docstring).
+    - `label`: the record's ``"label"`` (:func:`pick_points` names such as
+      ``"deep stable"``); default ``"point"``.
     - `keep_runs`: also return both trajectories under ``"_runs"`` (not JSON).
 
     **Returns:** ``{"label", "params", "environment", "controller", "rate",
@@ -500,6 +595,15 @@ def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0)
     Chatter is measured on the tick-to-tick alternating part of the tool velocity,
     c_k = v_k - (v_(k-1) + v_(k+1)) / 2: the law chatters when max |c_k| over the last
     10 % of the run exceeds :data:`CHATTER_AMPLITUDE` (1 mm/s).
+
+    **Arguments:**
+
+    - `loop_gains`: the sampled loop gains K_Rf b_HR (dimensionless) to run, one run
+      each; the default has one below 1 (quiet) and one above (chatters).
+    - `K_Rf`: force gain of the Mode II law (m/(N s)); K_Rp = 0, d = 0 and the other
+      parameters are :meth:`CoupledParams.create`'s defaults.
+    - `rate`: control rate (Hz), a divisor of 2000.
+    - `duration`: simulated seconds per run.
 
     **Returns:** one dict per gain: ``loop_gain``, ``b_HR``, ``continuous_stable``,
     ``chatter_growth_rate`` (1/s), ``chatter_amplitude`` (m/s, last 10 %), ``chatters``.
@@ -616,8 +720,25 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     written as the JSON literal ``NaN`` that Python's json reads back),
     ``OUT/point_<i>.png`` (both trajectories), ``OUT/frame.png`` (one rendered frame) and
     ``OUT/summary.json`` (tolerances, render backend, the velocity law's chatter check).
+    design.md section 4.
 
-    **Returns:** the list of records.
+    **Arguments:**
+
+    - `run_dir`: the sweep run (:func:`load_run`).
+    - `out_dir`: output directory, created if missing; existing files are overwritten.
+    - `points`: ``"auto"`` (:func:`pick_points`) or the ``NAME=VALUE`` text of
+      :func:`parse_points` (records labelled ``"user"``).
+    - `controller`: ``"osc"`` or ``"velocity"`` (:func:`simulate_mujoco`); with
+      ``"velocity"`` the summary also holds :func:`velocity_chatter` at `rate`.
+    - `rate`: control rate (Hz), a divisor of 2000.
+    - `mass_scale`: link-mass error of the controller's model (1: exact).
+    - `noise_std`, `bias`: sensor noise standard deviation and bias (N).
+    - `b_HR`: damping of the hand's grip (N s/m).
+    - `render`: also render ``frame.png`` of the first point's final state
+      (:func:`render_frame`); False skips it.
+    - `progress`: callable taking one message string per point, or None (silent).
+
+    **Returns:** the list of records (JSON-safe: no trajectories), as written.
     """
     check_controller(controller)
     rate = check_rate(rate)

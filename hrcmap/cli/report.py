@@ -1,0 +1,24 @@
+"""``hrcmap report``: an HTML and a PDF report of one sweep run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+__all__ = ["command"]
+
+
+@click.command("report")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--format", "formats", default="html,pdf", show_default=True,
+              help="comma-separated output formats: html, pdf")
+def command(run_dir, formats):
+    """Write RUN_DIR/report.html (self-contained) and RUN_DIR/report.pdf: configuration and
+    versions, stability map with the exact and paper-criterion boundaries and the mode
+    regions, flutter highlighted, equilibrium force, simulated maps, certificates and
+    validation when present, and a table of cross-checks."""
+    from ..reports import write_report
+
+    for path in write_report(run_dir, formats).values():
+        click.echo(f"wrote {path}")

@@ -1,0 +1,633 @@
+"""Report figures: each function draws one matplotlib figure and returns it together with
+the arrays it plotted, so that tests (and readers) can check a figure by its data.
+
+Every figure is a :class:`ReportFigure`: a key, a title, a caption that says what is shown
+and with which parameters, the matplotlib ``Figure`` (constrained layout, so the PDF writer
+can re-flow it onto a page) and ``data``, a dict of the plotted arrays. Contour artists
+carry a ``gid`` (``exact_boundary``, ``criterion_boundary``, ``certified_boundary``,
+``mode_boundaries``) so that their paths can be found and compared with the dataset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+import tomllib
+from typing import Any
+
+import numpy as np
+
+from ._maps import _matplotlib, map_figure
+
+__all__ = [
+    "ReportFigure",
+    "plane",
+    "run_fixed_values",
+    "stability_figure",
+    "force_figure",
+    "variable_figure",
+    "certified_figure",
+    "theta_figure",
+    "timeseries_figure",
+    "bar_figure",
+    "MODE_LABELS",
+]
+
+MODE_LABELS = {1: "I", 2: "II", 3: "III", 4: "IV"}
+
+#: Colours of the boundary classes of ``boundary`` (0 stable, 1 divergence, 2 flutter).
+_CLASS_COLORS = ("#cfe8cf", "#d9d9d9", "#f4a259")
+_CLASS_NAMES = ("exactly stable", "divergent (det S <= 0)",
+                "flutter: paper criterion says stable, exact test unstable")
+
+
+@dataclasses.dataclass
+class ReportFigure:
+    """One figure of a report.
+
+    **Fields:** ``key`` (an identifier, unique in a document), ``title``, ``caption`` (what
+    is shown, with which parameters), ``figure`` (a matplotlib Figure) and ``data`` (the
+    arrays plotted, by name).
+    """
+
+    key: str
+    title: str
+    caption: str
+    figure: Any
+    data: dict = dataclasses.field(default_factory=dict)
+    _png: bytes | None = dataclasses.field(default=None, repr=False)
+
+    def png(self, dpi: int = 110) -> bytes:
+        """The figure as PNG bytes (rendered once, then cached)."""
+        if self._png is None:
+            buf = io.BytesIO()
+            self.figure.savefig(buf, format="png", dpi=dpi)
+            self._png = buf.getvalue()
+        return self._png
+
+    def close(self) -> None:
+        """Release the matplotlib figure (the cached PNG stays)."""
+        _matplotlib().close(self.figure)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def run_fixed_values(ds) -> dict[str, Any]:
+    """The ``[model]`` values of the run's stored config (empty if there is none)."""
+    text = ds.attrs.get("config_toml", "")
+    try:
+        return dict(tomllib.loads(text).get("model", {})) if text else {}
+    except tomllib.TOMLDecodeError:
+        return {}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.4g}"
+    return str(v)
+
+
+def plane(ds, max_dims: int = 2):
+    """Reduce a run to at most `max_dims` swept dimensions.
+
+    Size-1 dimensions are squeezed; further dimensions beyond the first `max_dims` are
+    fixed at their middle index. **Returns:** ``(dataset, dims, fixed)`` where ``fixed``
+    says which values were held (``"K_Hd = 50"``), for captions.
+    """
+    dims = [d for d in ds.dims if ds.sizes[d] > 1]
+    one = [d for d in ds.dims if ds.sizes[d] == 1]
+    fixed = [f"{d} = {_fmt(ds[d].values[0])}" for d in one if d in ds.coords]
+    ds = ds.isel({d: 0 for d in one})
+    keep, extra = dims[:max_dims], dims[max_dims:]
+    for d in extra:
+        i = ds.sizes[d] // 2
+        fixed.append(f"{d} = {_fmt(ds[d].values[i])} (middle of its sweep)")
+    ds = ds.isel({d: ds.sizes[d] // 2 for d in extra})
+    return ds, keep, fixed
+
+
+def _grid(ds, var, x, y):
+    """`var` as a float array of shape (len(y), len(x)) for pcolormesh/contour."""
+    v = np.asarray(ds[var].transpose(y, x).values)
+    return v.astype(float)
+
+
+def _params_text(ds, fixed_extra=()) -> str:
+    model = run_fixed_values(ds)
+    parts = [f"{k} = {_fmt(v)}" for k, v in model.items() if k not in ds.dims]
+    parts += list(fixed_extra)
+    return ", ".join(parts) if parts else "registry defaults"
+
+
+def _contour(ax, X, Y, Z, gid, **kw):
+    """Level-0.5 contour of a 0/1 field with a gid; None when the field is constant."""
+    Zf = np.asarray(Z, dtype=float)
+    if not np.isfinite(Zf).any() or np.nanmax(Zf) == np.nanmin(Zf):
+        return None
+    cs = ax.contour(X, Y, Zf, levels=[0.5], **kw)
+    cs.set_gid(gid)
+    return cs
+
+
+def _eps_of(ds) -> float:
+    from ..sim._params import PARAMETERS
+
+    if "eps" in ds.coords and ds["eps"].size == 1:
+        return float(ds["eps"].values)
+    return float(run_fixed_values(ds).get("eps", PARAMETERS["eps"].default))
+
+
+def _mode_overlay(ax, ds, x, y, handles, plt):
+    """Mode regions: the sectors' rays where the axes are (K_Rp, K_Rf), else cell edges."""
+    if {x, y} == {"K_Rp", "K_Rf"}:
+        eps = _eps_of(ds)
+        xs, ys = ds[x].values, ds[y].values
+        r = 2.0 * math.hypot(np.abs(xs).max() + 1e-12, np.abs(ys).max() + 1e-12)
+        segs = []
+        for th in (eps, math.pi / 2 - eps, math.pi / 2):
+            kp, kf = r * math.sin(th), r * math.cos(th)
+            p = (kp, kf) if x == "K_Rp" else (kf, kp)
+            segs.append([(0.0, 0.0), p])
+        from matplotlib.collections import LineCollection
+
+        lc = LineCollection(segs, colors="0.25", linestyles=":", linewidths=1.0)
+        lc.set_gid("mode_boundaries")
+        ax.add_collection(lc, autolim=False)
+        # Labels at the middle angle of each sector, inside the plotted box.
+        xl, yl = (xs.min(), xs.max()), (ys.min(), ys.max())
+        for mode, (a, b) in {2: (0, eps), 3: (eps, math.pi / 2 - eps),
+                             1: (math.pi / 2 - eps, math.pi / 2),
+                             4: (math.pi / 2, math.pi)}.items():
+            th = (a + b) / 2
+            for frac in (0.8, 0.6, 0.4, 0.25, 0.12):
+                rr = frac * min(_ray_length(th, x, xl, yl), r)
+                kp, kf = rr * math.sin(th), rr * math.cos(th)
+                px, py = (kp, kf) if x == "K_Rp" else (kf, kp)
+                if xl[0] <= px <= xl[1] and yl[0] <= py <= yl[1] and rr > 0:
+                    ax.text(px, py, MODE_LABELS[mode], ha="center", va="center",
+                            fontsize=11, weight="bold", color="0.15")
+                    break
+        handles.append(plt.Line2D([], [], color="0.25", linestyle=":",
+                                  label="mode boundaries (θ = ε, π/2 − ε, π/2)"))
+    elif "mode" in ds:
+        m = np.asarray(ds["mode"].transpose(y, x).values, dtype=float)
+        X, Y = _edges(ds[x].values), _edges(ds[y].values)
+        segs = []
+        for j in range(m.shape[0]):
+            for i in range(m.shape[1] - 1):
+                if m[j, i] != m[j, i + 1]:
+                    segs.append([(X[i + 1], Y[j]), (X[i + 1], Y[j + 1])])
+        for j in range(m.shape[0] - 1):
+            for i in range(m.shape[1]):
+                if m[j, i] != m[j + 1, i]:
+                    segs.append([(X[i], Y[j + 1]), (X[i + 1], Y[j + 1])])
+        if segs:
+            from matplotlib.collections import LineCollection
+
+            lc = LineCollection(segs, colors="0.25", linestyles=":", linewidths=1.0)
+            lc.set_gid("mode_boundaries")
+            ax.add_collection(lc, autolim=False)
+            handles.append(plt.Line2D([], [], color="0.25", linestyle=":",
+                                      label="mode boundaries"))
+        for mode, name in MODE_LABELS.items():
+            jj, ii = np.nonzero(m == mode)
+            if len(ii):
+                k = len(ii) // 2
+                ax.text(ds[x].values[ii[k]], ds[y].values[jj[k]], name, ha="center",
+                        va="center", fontsize=11, weight="bold", color="0.15")
+
+
+def _ray_length(th, x, xl, yl):
+    """Distance from the origin to the box edge along angle th (K_Rp = r sin, K_Rf = r cos)."""
+    dp, df = math.sin(th), math.cos(th)
+    dx, dy = (dp, df) if x == "K_Rp" else (df, dp)
+    best = math.inf
+    for d, (lo, hi) in ((dx, xl), (dy, yl)):
+        if d > 1e-12:
+            best = min(best, hi / d)
+        elif d < -1e-12:
+            best = min(best, lo / d)
+    return best if math.isfinite(best) and best > 0 else 0.0
+
+
+def _edges(c):
+    c = np.asarray(c, dtype=float)
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
+
+
+def _vertices(cs) -> set:
+    """The contour's vertices, rounded to 1e-9 (a set of (x, y))."""
+    if cs is None:
+        return set()
+    return {(round(float(a), 9), round(float(b), 9)) for p in cs.get_paths()
+            for a, b in p.vertices}
+
+
+_OVERLAYS = (  # variable, gid, data key of the vertices, style, legend label
+    ("stable", "exact_boundary", "exact_vertices", {"colors": "k", "linewidths": 1.8},
+     "exact stability boundary"),
+    ("criterion_stable", "criterion_boundary", "criterion_vertices",
+     {"colors": "tab:red", "linestyles": "--", "linewidths": 1.6},
+     "paper criterion boundary (det S = 0)"),
+    ("certified", "certified_boundary", "certified_vertices",
+     {"colors": "tab:blue", "linestyles": "-.", "linewidths": 1.6},
+     "certified region boundary (LMI)"),
+)
+
+
+def _boundary_overlays(ax, ds, x, y, handles, plt, certified=True):
+    """Level-0.5 contours of the 0/1 fields; ``data`` gets each field (shape (ny, nx))
+    and its contour's vertices (``exact_vertices``, ...)."""
+    X, Y = ds[x].values, ds[y].values
+    data = {}
+    for var, gid, vkey, style, label in _OVERLAYS:
+        if var not in ds or (var == "certified" and not certified):
+            continue
+        data[var] = _grid(ds, var, x, y)
+        cs = _contour(ax, X, Y, data[var], gid, **style)
+        data[vkey] = _vertices(cs)
+        if cs is not None:
+            handles.append(plt.Line2D([], [], color=style["colors"],
+                                      linestyle=style.get("linestyles", "-"), label=label))
+    return data
+
+
+# ----------------------------------------------------------------------------- maps
+
+
+def stability_figure(ds, key: str = "stability_map", title: str | None = None,
+                     caption_prefix: str = "") -> ReportFigure:
+    """Stability map: exact verdict by boundary class, with the exact boundary, the paper's
+    criterion boundary, the mode regions and (when present) the certified region.
+
+    Two swept dimensions give a map; one gives the spectral abscissa against the swept
+    parameter with the classes shaded (further dimensions are held at their middle).
+
+    **Arguments:**
+
+    - `ds`: a run's dataset (loaded) with ``stable``, ``criterion_stable``, ``boundary``,
+      ``spectral_abscissa`` and ``mode`` (``certified`` drawn when present).
+    - `key`: the figure's identifier in a document; `title`: its title (a default when
+      None); `caption_prefix`: text put before the generated caption.
+
+    **Returns:** a :class:`ReportFigure` whose ``data``
+    holds the plotted ``stable``, ``criterion_stable``, ``boundary`` (and ``certified``)
+    arrays, ``x``/``y`` coordinates and ``flutter_fraction``.
+    """
+    plt = _matplotlib()
+    ds, dims, fixed = plane(ds)
+    title = title or "Stability map"
+    params = _params_text(ds, fixed)
+    if len(dims) == 2:
+        x, y = dims
+        fig, ax = plt.subplots(figsize=(7, 5.2), constrained_layout=True)
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+
+        b = _grid(ds, "boundary", x, y)
+        ax.pcolormesh(ds[x].values, ds[y].values, np.ma.masked_less(b, 0), shading="auto",
+                      cmap=ListedColormap(_CLASS_COLORS),
+                      norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3))
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c, label=n)
+                   for c, n in zip(_CLASS_COLORS, _CLASS_NAMES, strict=True)]
+        data = _boundary_overlays(ax, ds, x, y, handles, plt)
+        _mode_overlay(ax, ds, x, y, handles, plt)
+        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
+        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+                  ncol=2, fontsize=7.5, frameon=False)
+        data.update(x=ds[x].values, y=ds[y].values, boundary=b)
+        shape = f"{ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
+    elif len(dims) == 1:
+        (x,) = dims
+        fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+        X = ds[x].values
+        sa = np.asarray(ds["spectral_abscissa"].values, dtype=float)
+        b = np.asarray(ds["boundary"].values, dtype=float)
+        ax.plot(X, sa, color="k", label="max Re λ (exact)")
+        ax.axhline(0, color="0.5", linewidth=0.8)
+        for cls in (0, 1, 2):
+            ax.fill_between(X, 0, 1, where=b == cls, transform=ax.get_xaxis_transform(),
+                            color=_CLASS_COLORS[cls], alpha=0.7, label=_CLASS_NAMES[cls],
+                            step="mid")
+        data = {"x": X, "spectral_abscissa": sa, "boundary": b,
+                "stable": np.asarray(ds["stable"].values, dtype=float),
+                "criterion_stable": np.asarray(ds["criterion_stable"].values, dtype=float)}
+        for name, color, style, label in (("stable", "k", "-", "exact boundary"),
+                                          ("criterion_stable", "tab:red", "--",
+                                           "paper criterion boundary")):
+            edges = _crossings(X, data[name])
+            data[f"{name}_edges"] = edges
+            for i, e in enumerate(edges):
+                ax.axvline(e, color=color, linestyle=style, label=label if i == 0 else None)
+        ax.set_xlabel(x)
+        ax.set_ylabel("max Re λ (1/s)")
+        ax.legend(fontsize=7.5, loc="best")
+        shape = f"{ds.sizes[x]} values of {x}"
+    else:
+        raise ValueError("a stability figure needs one or two swept dimensions")
+    flutter = float(np.mean(np.asarray(ds["boundary"].values) == 2))
+    data["flutter_fraction"] = flutter
+    ax.set_title(title, fontsize=10)
+    caption = (f"{caption_prefix}Exact stability (every eigenvalue of A in the open left "
+               f"half-plane, Routh–Hurwitz) on a {shape}; colour gives the class "
+               f"(stable, divergent, flutter). Solid black: exact boundary; dashed red: the "
+               f"paper's criterion det S = 0 (Z23 eq. 26); orange cells ({flutter:.1%} of "
+               f"the grid) are flutter, where the criterion is wrong."
+               + (" Dash-dotted blue: boundary of the LMI-certified region."
+                  if "certified" in ds else "")
+               + f" Parameters: {params}.")
+    return ReportFigure(key, title, caption, fig, data)
+
+
+def _crossings(X, v):
+    """Midpoints between grid values where a 0/1 array changes."""
+    v = np.asarray(v) > 0.5
+    idx = np.nonzero(np.diff(v.astype(int)) != 0)[0]
+    return (np.asarray(X)[idx] + np.asarray(X)[idx + 1]) / 2
+
+
+def force_figure(ds, variable: str = "force_eq", key: str = "force_map",
+                 title: str | None = None, caption_prefix: str = "") -> ReportFigure:
+    """Map of an interaction force magnitude (default |F_eq|) with the exact and criterion
+    boundaries.
+
+    **Arguments:**
+
+    - `ds`: a run's dataset (loaded).
+    - `variable`: ``force_eq``, ``force_peak`` or ``force_final`` (its magnitude is drawn).
+    - `key`: the figure's identifier in a document; `title`: its title (a default when
+      None); `caption_prefix`: text put before the generated caption.
+
+    **Returns:** a :class:`ReportFigure`; ``data["value"]`` is the plotted |force| (NaN
+    where none, shape (len(y), len(x)) for maps).
+    """
+    plt = _matplotlib()
+    ds, dims, fixed = plane(ds)
+    name = {"force_eq": "|F_eq|", "force_peak": "peak |F|",
+            "force_final": "|F(T)|"}.get(variable, variable)
+    title = title or f"Interaction force {name}"
+    params = _params_text(ds, fixed)
+    if len(dims) == 2:
+        x, y = dims
+        fig, ax = plt.subplots(figsize=(7, 5.2), constrained_layout=True)
+        v = np.abs(_grid(ds, variable, x, y))
+        finite = v[np.isfinite(v)]
+        vmax = float(np.percentile(finite, 98)) if finite.size else 1.0
+        mesh = ax.pcolormesh(ds[x].values, ds[y].values, np.ma.masked_invalid(v),
+                             shading="auto", cmap="viridis", vmin=0.0,
+                             vmax=vmax if vmax > 0 else None)
+        fig.colorbar(mesh, ax=ax, label=f"{name} (N)", extend="max")
+        handles: list = []
+        data = _boundary_overlays(ax, ds, x, y, handles, plt, certified=False)
+        _mode_overlay(ax, ds, x, y, handles, plt)
+        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
+        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+                  ncol=2, fontsize=7.5, frameon=False)
+        data.update(x=ds[x].values, y=ds[y].values, value=v, vmax=vmax)
+        where = f"a {ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
+        clip = f" The colour scale is clipped at the 98th percentile ({vmax:.3g} N)."
+    else:
+        (x,) = dims
+        fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+        v = np.abs(np.asarray(ds[variable].values, dtype=float))
+        ax.plot(ds[x].values, v, color="tab:blue")
+        ax.set_xlabel(x)
+        ax.set_ylabel(f"{name} (N)")
+        data = {"x": ds[x].values, "value": v}
+        where = f"{ds.sizes[x]} values of {x}"
+        clip = ""
+    ax.set_title(title, fontsize=10)
+    blank = " Blank where there is no stable equilibrium." if variable == "force_eq" else ""
+    caption = (f"{caption_prefix}{name}: {ds[variable].attrs.get('description', variable)}, "
+               f"on {where}.{blank}{clip} Parameters: {params}.")
+    return ReportFigure(key, title, caption, fig, data)
+
+
+def variable_figure(ds, variable: str, key: str | None = None,
+                    caption_prefix: str = "") -> ReportFigure:
+    """Any stored variable drawn by :func:`hrcmap.reports.map_figure` (boundaries and mode
+    regions overlaid).
+
+    **Arguments:** `ds`: a run's dataset; `variable`: the variable to draw; `key`: the
+    figure's identifier (default ``map_<variable>``); `caption_prefix`: text put before
+    the generated caption. **Returns:** a :class:`ReportFigure`; ``data["value"]`` is the
+    variable's values on the plotted plane.
+    """
+    ds, dims, fixed = plane(ds)
+    fig = map_figure(ds, variable)
+    da = ds[variable]
+    desc = da.attrs.get("description", variable)
+    units = da.attrs.get("units", "")
+    title = f"{variable}" + (f" ({units})" if units else "")
+    caption = (f"{caption_prefix}{variable}: {desc}; over "
+               + " × ".join(f"{d} ({ds.sizes[d]} values)" for d in dims)
+               + ". Solid black: exact stability boundary; dashed red: paper criterion."
+               + f" Parameters: {_params_text(ds, fixed)}.")
+    return ReportFigure(key or f"map_{variable}", title, caption, fig,
+                        {"value": np.asarray(da.values), "dims": dims})
+
+
+def certified_figure(ds, key: str = "certified_map") -> ReportFigure:
+    """Where the exact test, the paper's criterion and the LMI certificate agree: classes
+    certified / stable-not-certified / unstable, with the boundaries. Needs ``certified``
+    in `ds`; ``decay_rate`` is summarised in the caption when present.
+
+    **Arguments:** `ds`: a run's dataset with ``certified`` and ``stable``; `key`: the
+    figure's identifier. **Returns:** a :class:`ReportFigure`; ``data["classes"]`` is 0
+    certified, 1 stable not certified, 2 unstable; ``data["certified_not_stable"]`` counts
+    certified points that are exactly unstable (must be 0).
+    """
+    plt = _matplotlib()
+    ds, dims, fixed = plane(ds)
+    cert = np.asarray(ds["certified"].values, dtype=bool)
+    stable = np.asarray(ds["stable"].values, dtype=bool)
+    cls = np.where(cert, 0, np.where(stable, 1, 2)).astype(float)
+    colors = ("#9ecae1", "#cfe8cf", "#d9d9d9")
+    names = ("certified (LMI)", "exactly stable, not certified", "unstable")
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    if len(dims) == 2:
+        x, y = dims
+        fig, ax = plt.subplots(figsize=(7, 5.2), constrained_layout=True)
+        c2 = np.asarray(ds["certified"].transpose(y, x).values, dtype=bool)
+        s2 = np.asarray(ds["stable"].transpose(y, x).values, dtype=bool)
+        grid = np.where(c2, 0, np.where(s2, 1, 2)).astype(float)
+        ax.pcolormesh(ds[x].values, ds[y].values, grid, shading="auto",
+                      cmap=ListedColormap(colors), norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3))
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c, label=n)
+                   for c, n in zip(colors, names, strict=True)]
+        data = _boundary_overlays(ax, ds, x, y, handles, plt)
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
+                  fontsize=7.5, frameon=False)
+        data["classes"] = grid
+    else:
+        (x,) = dims
+        fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+        X = ds[x].values
+        for k in range(3):
+            ax.fill_between(X, 0, 1, where=cls == k, color=colors[k], label=names[k],
+                            step="mid")
+        ax.set_xlabel(x)
+        ax.set_yticks([])
+        ax.legend(fontsize=7.5)
+        data = {"classes": cls, "x": X}
+    bad = int(np.sum(cert & ~stable))
+    extra = ""
+    if "decay_rate" in ds:
+        dr = np.asarray(ds["decay_rate"].values, dtype=float)
+        if np.isfinite(dr).any():
+            extra = (f" Certified decay rates range from {np.nanmin(dr):.3g} to "
+                     f"{np.nanmax(dr):.3g} 1/s.")
+    caption = (f"LMI certificates per point: {cert.mean():.1%} of the grid is certified, "
+               f"{stable.mean():.1%} exactly stable; {bad} certified point(s) are exactly "
+               f"unstable (must be 0).{extra} Parameters: {_params_text(ds, fixed)}.")
+    data.update(certified_not_stable=bad)
+    ax.set_title("Certified region", fontsize=10)
+    return ReportFigure(key, "Certified region", caption, fig, data)
+
+
+def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
+                 theta_c: float | None = None, certified_interval=None,
+                 caption_prefix: str = "") -> ReportFigure:
+    """Equilibrium force |F_eq| and positions x_R,eq, x_H,eq against θ_mod (Z23 Fig. 5),
+    with the mode bands, the paper's critical angle θ_c and the exact stability limit.
+
+    **Arguments:**
+
+    - `ds`: a run's dataset swept over θ_mod (one dimension of size > 1).
+    - `theta_c`: the paper's critical angle (eq. 27) to mark, or None.
+    - `certified_interval`: a certified ``(lo, hi)`` θ interval to shade, or None.
+    - `key`: the figure's identifier in a document; `title`: its title (a default when
+      None); `caption_prefix`: text put before the generated caption.
+
+    **Returns:** a :class:`ReportFigure`; ``data`` holds ``theta``, ``force`` (|F_eq|),
+    ``x_R``, ``x_H``, ``theta_c`` and ``theta_exact`` (the exact boundary crossings).
+    """
+    plt = _matplotlib()
+    ds, dims, fixed = plane(ds, max_dims=1)
+    (x,) = dims
+    th = np.asarray(ds[x].values, dtype=float)
+    F = np.abs(np.asarray(ds["force_eq"].values, dtype=float))
+    xR = np.asarray(ds["x_R_eq"].values, dtype=float)
+    xH = np.asarray(ds["x_H_eq"].values, dtype=float)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
+    a1.plot(th, F, color="tab:blue", label="|F_eq|")
+    a1.set_ylabel("|F_eq| (N)")
+    a2.plot(th, xR, color="tab:green", label="x_R,eq")
+    a2.plot(th, xH, color="tab:purple", linestyle="--", label="x_H,eq")
+    a2.set_ylabel("equilibrium position (m)")
+    a2.set_xlabel(f"{x} (rad)")
+    exact = _crossings(th, np.asarray(ds["stable"].values, dtype=float))
+    eps = _eps_of(ds)
+    for ax in (a1, a2):
+        for mode, (lo, hi) in {2: (0, eps), 3: (eps, math.pi / 2 - eps),
+                               1: (math.pi / 2 - eps, math.pi / 2),
+                               4: (math.pi / 2, math.pi)}.items():
+            if mode in (2, 1):
+                ax.axvspan(lo, hi, color="0.85", alpha=0.6, linewidth=0)
+        if theta_c is not None:
+            ax.axvline(theta_c, color="tab:red", linestyle="--",
+                       label=f"paper θ_c = {theta_c:.4f}")
+        for i, e in enumerate(exact):
+            ax.axvline(e, color="k", linewidth=1.2,
+                       label=f"exact limit θ = {e:.4f}" if i == 0 else None)
+        if certified_interval is not None:
+            ax.axvspan(*certified_interval, color="tab:blue", alpha=0.12,
+                       label="certified θ interval")
+    ymax = np.nanmax(F) if np.isfinite(F).any() else 1.0
+    for mode, pos in {2: eps / 2, 3: math.pi / 4, 1: math.pi / 2 - eps / 2,
+                      4: 3 * math.pi / 4}.items():
+        a1.text(pos, 0.92 * ymax, MODE_LABELS[mode], ha="center", fontsize=10,
+                weight="bold")
+    a1.legend(fontsize=7.5, loc="center right")
+    a2.legend(fontsize=7.5, loc="center right")
+    title = title or "Equilibrium against θ_mod"
+    a1.set_title(title, fontsize=10)
+    kn = run_fixed_values(ds).get("K_nor")
+    caption = (f"{caption_prefix}Equilibrium interaction force |F_eq| (top) and positions "
+               f"(bottom) against θ_mod on {len(th)} values in [{th.min():.3g}, "
+               f"{th.max():.3g}] rad"
+               + (f" at K_nor = {_fmt(kn)}" if kn is not None else "")
+               + "; blank where no stable equilibrium exists. Grey bands: Modes II and I."
+               + (f" Dashed red: the paper's critical angle θ_c = {theta_c:.4f} (eq. 27);"
+                  if theta_c is not None else "")
+               + " solid black: the exact stability limit."
+               + f" Parameters: {_params_text(ds, fixed)}.")
+    data = {"theta": th, "force": F, "x_R": xR, "x_H": xH, "theta_c": theta_c,
+            "theta_exact": exact}
+    return ReportFigure(key, title, caption, fig, data)
+
+
+def timeseries_figure(t, panels: list[dict], key: str, title: str, caption: str,
+                      events=()) -> ReportFigure:
+    """Stacked time-series panels sharing the time axis.
+
+    **Arguments:**
+
+    - `t`: sample times (s).
+    - `panels`: each a dict with ``ylabel``, ``lines`` (a list of ``(label, y)`` or
+      ``(label, y, style_dict)``), optional ``hlines`` (``(value, label)``), ``mode``
+      (True: y is a mode label 1-4, drawn as steps with I-IV ticks).
+    - `key`, `title`, `caption`: the figure's identifier, title and caption.
+    - `events`: ``(time, label)`` pairs drawn as vertical dotted lines on every panel.
+
+    **Returns:** a :class:`ReportFigure`; ``data[f"{panel index}:{label}"]`` is each
+    plotted line and ``data["t"]`` the times.
+    """
+    plt = _matplotlib()
+    n = len(panels)
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    data: dict[str, Any] = {"t": np.asarray(t)}
+    for i, (ax, panel) in enumerate(zip(axes[:, 0], panels, strict=True)):
+        for line in panel["lines"]:
+            label, y = line[0], np.asarray(line[1])
+            style = dict(line[2]) if len(line) > 2 else {}
+            tt = np.asarray(style.pop("t", t))
+            if panel.get("mode"):
+                ax.step(tt, y, where="post", label=label, **style)
+            else:
+                ax.plot(tt, y, label=label, **style)
+            data[f"{i}:{label}"] = y
+        for value, label in panel.get("hlines", ()):
+            ax.axhline(value, color="tab:red", linestyle="--", linewidth=1.0, label=label)
+        for te, label in events:
+            ax.axvline(te, color="0.4", linestyle=":", linewidth=1.0)
+            if i == 0:
+                ax.text(te, 1.0, f" {label}", transform=ax.get_xaxis_transform(),
+                        fontsize=7, va="bottom", rotation=0)
+        if panel.get("mode"):
+            ax.set_yticks([1, 2, 3, 4], ["I", "II", "III", "IV"])
+            ax.set_ylim(0.5, 4.5)
+        ax.set_ylabel(panel["ylabel"])
+        if panel["lines"] and (len(panel["lines"]) > 1 or panel.get("hlines")):
+            ax.legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[0, 0].set_title(title, fontsize=10, pad=14 if events else 6)
+    return ReportFigure(key, title, caption, fig, data)
+
+
+def bar_figure(labels, values, key: str, title: str, ylabel: str, caption: str
+               ) -> ReportFigure:
+    """A bar chart (e.g. mode switches against the fuzzy-switch duration)."""
+    plt = _matplotlib()
+    fig, ax = plt.subplots(figsize=(7, 3.6), constrained_layout=True)
+    ax.bar([str(v) for v in labels], values, color="tab:blue")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    return ReportFigure(key, title, caption, fig, {"labels": list(labels),
+                                                   "values": np.asarray(values)})

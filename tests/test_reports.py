@@ -1,0 +1,395 @@
+"""Reports (issue 5): ``hrcmap report`` (HTML + PDF), ``hrcmap reproduce zhao2023``, and
+figures checked by the data they draw, not by pixels."""
+
+import base64
+import html
+import json
+import shutil
+import tomllib
+from html.parser import HTMLParser
+from pathlib import Path
+
+import click
+import numpy as np
+import pypdf
+import pytest
+from click.testing import CliRunner
+
+from hrcmap._errors import InputError
+from hrcmap.analysis import critical_theta
+from hrcmap.reports import (
+    force_figure,
+    pdf_plan,
+    reproduce_zhao2023,
+    run_document,
+    stability_figure,
+    theta_figure,
+    write_document,
+)
+from hrcmap.sweeps import apply_set, example_text, open_run, parse_config, run_sweep
+
+# --------------------------------------------------------------------------- fixtures
+
+
+def _sweep(example, sets, out):
+    cfg = parse_config(apply_set(tomllib.loads(example_text(example)), sets))
+    run_sweep(cfg, out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run4(tmp_path_factory):
+    """A reduced zhao2023-fig4 run (11 x 16, 1 s step simulation)."""
+    return _sweep("zhao2023-fig4", ["sweep.K_Rp.num=11", "sweep.K_Rf.num=16",
+                                    "simulate.duration=1.0"],
+                  tmp_path_factory.mktemp("reports") / "fig4")
+
+
+@pytest.fixture(scope="module")
+def run5(tmp_path_factory):
+    """A reduced zhao2023-fig5 run (theta_mod only, no simulation)."""
+    cfg = tomllib.loads(example_text("zhao2023-fig5"))
+    cfg.pop("simulate")
+    cfg["sweep"]["theta_mod"]["num"] = 61
+    out = tmp_path_factory.mktemp("reports") / "fig5"
+    run_sweep(parse_config(cfg), out, progress=False)
+    return out
+
+
+def _cli():
+    """A group like hrcmap.cli's (InputError -> one stderr line, exit 2) with our commands."""
+    from hrcmap.cli import report, reproduce
+
+    class Group(click.Group):
+        def invoke(self, ctx):
+            try:
+                return super().invoke(ctx)
+            except InputError as exc:
+                click.echo(f"error: {exc.field}: {exc.message}", err=True)
+                ctx.exit(2)
+
+    group = Group()
+    group.add_command(report.command)
+    group.add_command(reproduce.command)
+    return group
+
+
+def invoke(*args):
+    return CliRunner().invoke(_cli(), [str(a) for a in args], catch_exceptions=False)
+
+
+# --------------------------------------------------------------------------- checkers
+
+
+class _Html(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.urls, self.ids, self.text = [], [], set(), []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.imgs.append(a)
+        for k in ("src", "href"):
+            if k in a:
+                self.urls.append(a[k])
+        if "id" in a:
+            self.ids.add(a["id"])
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def _norm(s):
+    return " ".join(str(s).split())
+
+
+def check_html(path, doc):
+    text = Path(path).read_text(encoding="utf-8")
+    p = _Html()
+    p.feed(text)
+    p.close()
+    figs = doc.figures
+    assert len(p.imgs) == len(figs)
+    for img in p.imgs:
+        assert img["src"].startswith("data:image/png;base64,")
+        assert base64.b64decode(img["src"].split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    for url in p.urls:
+        assert not url.lower().startswith(("http://", "https://", "//")), url
+    assert "http://" not in text.replace('"http://www.w3.org', "") and "https://" not in text
+    body = _norm(html.unescape(" ".join(p.text)))
+    for f in figs:
+        assert f"fig-{f.key}" in p.ids
+        assert _norm(f.caption) in body
+    return body
+
+
+def check_pdf(path, doc, n_pages=None):
+    reader = pypdf.PdfReader(str(path))
+    plan = pdf_plan(doc) if n_pages is None else None
+    expected = len(plan) if plan is not None else n_pages
+    assert len(reader.pages) == expected
+    assert expected >= 1 + len(doc.figures)
+    text = _norm(" ".join(pg.extract_text() for pg in reader.pages))
+    for f in doc.figures:
+        assert _norm(f.caption) in text, f.key
+    return text
+
+
+def contour_vertices(fig, gid):
+    ax = fig.axes[0]
+    cs = [c for c in ax.collections if c.get_gid() == gid]
+    assert len(cs) == 1, gid
+    return {(round(a, 9), round(b, 9)) for p in cs[0].get_paths() for a, b in p.vertices}
+
+
+def level_set_midpoints(ds, var, x, y):
+    """Midpoints of the grid edges across which the 0/1 field `var` changes: where a
+    level-0.5 contour of it must pass."""
+    X, Y = ds[x].values, ds[y].values
+    S = np.asarray(ds[var].transpose(y, x).values).astype(int)
+    mids = set()
+    for j in range(S.shape[0]):
+        for i in range(S.shape[1] - 1):
+            if S[j, i] != S[j, i + 1]:
+                mids.add((round((X[i] + X[i + 1]) / 2, 9), round(Y[j], 9)))
+    for j in range(S.shape[0] - 1):
+        for i in range(S.shape[1]):
+            if S[j, i] != S[j + 1, i]:
+                mids.add((round(X[i], 9), round((Y[j] + Y[j + 1]) / 2, 9)))
+    return mids
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def test_stability_map_draws_the_datasets_boundaries(run4):
+    ds = open_run(run4).load()
+    f = stability_figure(ds)
+    try:
+        for var, gid in (("stable", "exact_boundary"), ("criterion_stable",
+                                                         "criterion_boundary")):
+            mids = level_set_midpoints(ds, var, "K_Rp", "K_Rf")
+            assert mids and contour_vertices(f.figure, gid) == mids
+        # The colour field is the dataset's boundary class; flutter is where they disagree.
+        ax = f.figure.axes[0]
+        mesh = [c for c in ax.collections if type(c).__name__ == "QuadMesh"][0]
+        b = ds["boundary"].transpose("K_Rf", "K_Rp").values
+        np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(b.shape), b)
+        flutter = ds["criterion_stable"].values & ~ds["stable"].values
+        assert flutter.any() and f.data["flutter_fraction"] == pytest.approx(flutter.mean())
+        # Mode boundaries: the rays theta = eps, pi/2 - eps, pi/2 from the origin.
+        rays = [c for c in ax.collections if c.get_gid() == "mode_boundaries"][0]
+        angles = sorted(np.arctan2(s[1, 0], s[1, 1]) for s in rays.get_segments())
+        np.testing.assert_allclose(angles, [0.1, np.pi / 2 - 0.1, np.pi / 2])
+    finally:
+        f.close()
+
+
+def test_force_map_draws_the_equilibrium_force(run4):
+    ds = open_run(run4).load()
+    f = force_figure(ds)
+    try:
+        mesh = [c for c in f.figure.axes[0].collections if type(c).__name__ == "QuadMesh"][0]
+        want = np.abs(ds["force_eq"].transpose("K_Rf", "K_Rp").values)
+        got = np.ma.filled(np.ma.asarray(mesh.get_array()).astype(float), np.nan)
+        np.testing.assert_allclose(got.reshape(want.shape), want, equal_nan=True)
+        # Blank (masked) exactly where there is no stable equilibrium.
+        assert np.array_equal(np.isnan(want), ~ds["eq_exists"].transpose("K_Rf",
+                                                                          "K_Rp").values)
+    finally:
+        f.close()
+
+
+def test_theta_figure_marks_criterion_and_exact_limits(run5):
+    ds = open_run(run5).load()
+    thc = float(critical_theta(10.0, 10.0, 30.0))
+    f = theta_figure(ds, theta_c=thc)
+    try:
+        top = f.figure.axes[0]
+        line = [ln for ln in top.get_lines() if ln.get_label() == "|F_eq|"][0]
+        np.testing.assert_allclose(line.get_ydata(), np.abs(ds["force_eq"].values),
+                                   equal_nan=True)
+        vert = {round(float(ln.get_xdata()[0]), 9) for ln in top.get_lines()
+                if len(set(np.asarray(ln.get_xdata(), float))) == 1}
+        st = ds["stable"].values
+        k = np.nonzero(np.diff(st.astype(int)))[0]
+        exact = (ds.theta_mod.values[k] + ds.theta_mod.values[k + 1]) / 2
+        assert round(thc, 9) in vert and {round(float(e), 9) for e in exact} <= vert
+        assert len(exact) == 1 and exact[0] < thc  # flutter comes first
+    finally:
+        f.close()
+
+
+# --------------------------------------------------------------------------- report
+
+
+def test_report_html_and_pdf(run4):
+    doc = run_document(run4)
+    try:
+        titles = [s.title for s in doc.sections]
+        assert "Simulation" in titles and "Cross-checks" in titles
+        assert not {"Certificates (per point)", "Certificate families",
+                    "Validation in MuJoCo"} & set(titles)
+        keys = [f.key for f in doc.figures]
+        assert {"stability_map", "force_map", "map_spectral_abscissa",
+                "map_force_peak"} <= set(keys)
+        paths = write_document(doc, run4)
+        body = check_html(paths["html"], doc)
+        assert "[sweep.K_Rp]" in body and "jax" in body  # configuration and versions
+        text = check_pdf(paths["pdf"], doc)
+        assert "Cross-checks" in text
+        checks = [s for s in doc.sections if s.title == "Cross-checks"][0].tables[0].rows
+        necessity = [r for r in checks if r[0].startswith("eigenvalues ⇒ paper")][0]
+        assert necessity[1] == necessity[2]  # det S > 0 is necessary: 100 %
+    finally:
+        doc.close()
+
+
+def test_report_cli_and_bad_input(run4, tmp_path):
+    res = invoke("report", run4, "--format", "html")
+    assert res.exit_code == 0, res.output
+    assert (run4 / "report.html").is_file() and f"wrote {run4 / 'report.html'}" in res.output
+    res = invoke("report", run4, "--format", "docx")
+    assert res.exit_code == 2 and res.stderr.strip().startswith("error: --format:")
+    assert len(res.stderr.strip().splitlines()) == 1
+    res = invoke("report", tmp_path / "nothing")
+    assert res.exit_code == 2 and "error: RUN_DIR:" in res.stderr
+
+
+def test_report_includes_certificates_and_validation_when_present(run4, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(run4, run)
+    ds = open_run(run).load()
+    # Per-point certificates as issue 3 writes them: certified implies stable.
+    cert = ds["stable"].values & (ds["spectral_abscissa"].values < -0.3)
+    decay = np.where(cert, -ds["spectral_abscissa"].values * 0.9, np.nan)
+    extra = ds[[]].assign(certified=(ds["stable"].dims, cert),
+                          decay_rate=(ds["stable"].dims, decay))
+    extra.to_zarr(run / "sweep.zarr", mode="a", consolidated=False)
+    (run / "certificates.json").write_text(json.dumps([
+        {"name": "mode_III", "kind": "region", "status": "certified", "decay_rate": 0.41,
+         "dwell_time": None, "period": None, "notes": "", "details": {}},
+        {"name": "switch_I_IV", "kind": "switching", "status": "not_certified",
+         "decay_rate": None, "dwell_time": None, "period": None, "notes": ["no common P"],
+         "details": {}}]))
+    (run / "validation.json").write_text(json.dumps([
+        {"label": "deep_stable", "point": {"K_Rp": 5.0, "K_Rf": 3.0},
+         "reduced": {"stable": True, "force_eq": 0.05, "growth_rate": float("nan")},
+         "mujoco": {"stable": True, "force_eq": 0.051, "growth_rate": float("nan")},
+         "agree": True},
+        {"label": "flutter_unstable", "point": {"K_Rp": 8.0, "K_Rf": -3.0},
+         "reduced": {"stable": False, "force_eq": float("nan"), "growth_rate": 0.8},
+         "mujoco": {"stable": False, "force_eq": float("nan"), "growth_rate": 1.5},
+         "agree": False}]))
+    doc = run_document(run)
+    try:
+        titles = [s.title for s in doc.sections]
+        assert {"Certificates (per point)", "Certificate families",
+                "Validation in MuJoCo"} <= set(titles)
+        cf = [f for f in doc.figures if f.key == "certified_map"][0]
+        classes = cf.data["classes"]
+        np.testing.assert_array_equal(classes == 0, cert.T)
+        assert cf.data["certified_not_stable"] == 0
+        rows = {r[0]: r for r in
+                [s for s in doc.sections if s.title == "Cross-checks"][0].tables[0].rows}
+        r = rows["certificates ⇒ eigenvalues (certified points)"]
+        assert r[1] == str(int(cert.sum())) == r[2]
+        assert rows["eigenvalues vs MuJoCo (validated points)"][1:3] == ["2", "1"]
+        assert rows["certificate families certified"][1:3] == ["2", "1"]
+        # The stability map now also outlines the certified region.
+        sf = [f for f in doc.figures if f.key == "stability_map"][0]
+        assert contour_vertices(sf.figure, "certified_boundary") == level_set_midpoints(
+            ds.assign(certified=(ds["stable"].dims, cert)), "certified", "K_Rp", "K_Rf")
+        paths = write_document(doc, run, ["html", "pdf"])
+        check_html(paths["html"], doc)
+        text = check_pdf(paths["pdf"], doc)
+        assert "flutter_unstable" in text and "switch_I_IV" in text
+    finally:
+        doc.close()
+
+
+# --------------------------------------------------------------------------- reproduce
+
+
+def test_reproduce_cli_bad_input(tmp_path):
+    res = invoke("reproduce", "zhao2024", "--out", tmp_path / "x", "--quick")
+    assert res.exit_code == 2 and "error: PAPER:" in res.stderr and "zhao2023" in res.stderr
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "file").write_text("")
+    res = invoke("reproduce", "zhao2023", "--out", tmp_path / "busy", "--quick")
+    assert res.exit_code == 2 and "error: --out:" in res.stderr
+    assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == ["file"]
+
+
+def test_reproduce_zhao2023_quick_end_to_end(tmp_path):
+    out = tmp_path / "z23"
+    res = reproduce_zhao2023(out, quick=True)
+    assert res["html"] == out / "report.html" and res["pdf"] == out / "report.pdf"
+    keys = ["z23_fig4a", "z23_fig4b", "z23_fig5", "z23_fig6", "z23_fig7", "z23_fig8",
+            "z23_fig9"]
+    doc = res["document"]
+    assert [f.key for f in doc.figures if f.key in keys] == keys
+    by_key = {f.key: f for f in doc.figures}
+    # The reproduction certifies every fig4 point (and certified implies stable).
+    assert "z23_fig4a_certified" in by_key
+    ds4c = open_run(out / "fig4")
+    assert not np.any(ds4c["certified"].values & ~ds4c["stable"].values)
+    assert (out / "certificates.json").is_file()
+    check_html(res["html"], doc)
+    text = check_pdf(res["pdf"], doc, n_pages=res["pdf_pages"])
+    assert text.count("The paper (Fig.") == 7 and text.count("hrcmap finds") == 7
+    # Fig. 4a draws the fig4 run's exact boundary and criterion boundary.
+    ds4 = open_run(out / "fig4").load()
+    f4 = by_key["z23_fig4a"].data
+    np.testing.assert_array_equal(f4["stable"], ds4["stable"].transpose("K_Rf", "K_Rp"))
+    np.testing.assert_array_equal(f4["boundary"], ds4["boundary"].transpose("K_Rf", "K_Rp"))
+    assert f4["exact_vertices"] == level_set_midpoints(ds4, "stable", "K_Rp", "K_Rf")
+    assert f4["criterion_vertices"] == level_set_midpoints(ds4, "criterion_stable", "K_Rp",
+                                                           "K_Rf")
+    # Fig. 5's exact limit comes before the paper's theta_c (flutter).
+    f5 = by_key["z23_fig5"].data
+    assert len(f5["theta_exact"]) == 1 and f5["theta_exact"][0] < f5["theta_c"]
+    # Fig. 6: the safety rule walks IV -> III -> II.
+    m6 = by_key["z23_fig6"].data["2:mode"].astype(int)
+    assert [m6[0]] + [b for a, b in zip(m6, m6[1:], strict=False) if b != a] == [4, 3, 2]
+    # Fig. 7 chatters between IV and III; the table of Fig. 8 is the fig8 sweep's.
+    m7 = by_key["z23_fig7"].data["2:hard switch"].astype(int)
+    assert sum(1 for a, b in zip(m7, m7[1:], strict=False) if {a, b} == {3, 4}) > 10
+    ds8 = open_run(out / "fig8").load()
+    sec8 = [s for s in doc.sections if s.title.startswith("Fig. 8")][0]
+    rows = sec8.tables[0].rows
+    assert [int(r[1]) for r in rows] == [int(v) for v in ds8["switches"].values]
+    assert all(r[1] == r[4] for r in rows)  # trajectories agree with the sweep
+    # Stored runs and trajectories are there; another size in the same folder is refused.
+    for name in ("fig6_safety", "fig7_fig8_workspace", "fig9_peg"):
+        assert (out / "trajectories" / f"{name}.zarr").is_dir()
+    with pytest.raises(InputError) as exc:
+        reproduce_zhao2023(out, quick=False)
+    assert exc.value.field == "--out"
+
+
+def test_reproduce_jlassi2014_quick_end_to_end(tmp_path):
+    import xarray as xr
+
+    from hrcmap.reports import reproduce
+    from hrcmap.sim import otg
+
+    out = tmp_path / "j14"
+    res = reproduce("jlassi2014", out, quick=True)
+    doc = res["document"]
+    assert [f.key for f in doc.figures] == ["j14_fig7", "j14_fig8", "j14_fig9",
+                                            "j14_chatter"]
+    check_html(res["html"], doc)
+    check_pdf(res["pdf"], doc, n_pages=res["pdf_pages"])
+    # Fig. 7 plots the generator's own output on the sine push.
+    t, F = otg.sine_force(duration=10.0, dt=1e-3)
+    ref = otg.simulate(F, 1e-3, otg.OTGParams())
+    f7 = doc.figures[0].data
+    np.testing.assert_array_equal(f7["1:V (x)"], ref["velocity"][:, 0])
+    np.testing.assert_array_equal(f7["2:phase"], ref["phase"] + 1)
+    # The chatter map is the stored one; more hysteresis never adds spurious changes
+    # at the largest noise level of the grid.
+    ch = xr.open_zarr(out / "chatter.zarr", consolidated=False).load()
+    np.testing.assert_array_equal(doc.figures[3].data["value"], ch["spurious_mean"].values)
+    assert ch["spurious_mean"].values[0, 0] == 0  # no noise, no chatter

@@ -98,7 +98,8 @@ def _scenario(name, **over):
 @pytest.mark.parametrize("T_switch", [0.0, 0.05])
 def test_switched_against_solve_ivp(T_switch):
     # Fig. 7's workspace rule, sped up; solve_ivp integrates each step with the decisions
-    # the supervisor made (mode per step), rebuilding the fuzzy ramp from design.md 1.5.
+    # the supervisor made (mode per step), rebuilding the fuzzy ramp from design.md 1.5
+    # and sampling it at the step start, as the digital controller does.
     p, r, _ = _scenario("fig7_workspace", v_Hr=-0.3, x_ws1=0.01, x_ws2=0.015,
                         T_switch=T_switch)
     dt, n = 1e-3, 1000
@@ -122,9 +123,10 @@ def test_switched_against_solve_ivp(T_switch):
         if m != modes[k]:
             th_from, th_to, t_s = theta(t0), ang[m], t0
 
-        def f(t, X):
+        th = theta(t0)  # the controller holds its gains over a step (zero-order hold)
+
+        def f(t, X, th=th):
             x_R, x_H, v_R, v_H = X
-            th = theta(t)
             F = -p.K_HR * (x_R + x_H)
             return [v_R, v_H,
                     k_nor * (-math.sin(th) * (x_R - p.x_Rr) + math.cos(th) * F) - p.K_Rd * v_R,

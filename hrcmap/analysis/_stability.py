@@ -14,6 +14,7 @@ real factorisation of the quartic into two quadratics (Ferrari), polished by New
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -337,12 +338,18 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
     } | ({"spectral_abscissa": spectral_abscissa(a1, a2, a3, a4)} if abscissa else {})
 
 
-_analyze_jit = jax.jit(jax.vmap(analyze_point, in_axes=(0, None, None)), static_argnums=(1, 2))
+@functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
+def _analyze_jit(p, environment, abscissa, batched, size):
+    # Parameters that are the same for every point stay scalars (in_axes None): no
+    # broadcast copies to read, which dominated the cost of the cheap variables.
+    axes = CoupledParams(**{k: (0 if k in batched else None) for k in p.as_dict()})
+    return jax.vmap(analyze_point, in_axes=(axes, None, None), axis_size=size)(
+        p, environment, abscissa)
 
 
 @float64
 def analyze(p: CoupledParams, environment: str = "none",
-            abscissa: bool = True) -> dict[str, np.ndarray]:
+            abscissa: bool = True, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
     """Batched analysis (``jit`` + ``vmap``, float64) over the broadcast shape of `p`.
 
     **Arguments:**
@@ -350,6 +357,7 @@ def analyze(p: CoupledParams, environment: str = "none",
     - `p`: parameters whose leaves are scalars or arrays of broadcastable shapes.
     - `environment`: ``"none"``, ``"spring"`` (included in A) or ``"wall"`` (out of contact).
     - `abscissa`: also compute ``spectral_abscissa`` (the costly part; sweeps always do).
+    - `chunk`: points per kernel call (memory is bounded by it, not by the batch).
 
     **Returns:** a dict of numpy arrays of the broadcast shape, keys as
     :data:`ANALYSIS_VARIABLES`.
@@ -357,7 +365,20 @@ def analyze(p: CoupledParams, environment: str = "none",
     check_environment(environment)
     leaves = {k: np.asarray(v, dtype=np.float64) for k, v in p.as_dict().items()}
     shape = np.broadcast_shapes(*(v.shape for v in leaves.values()))
-    flat = CoupledParams(**{k: jnp.asarray(np.broadcast_to(v, shape).ravel())
-                            for k, v in leaves.items()})
-    out = _analyze_jit(flat, environment, bool(abscissa))
-    return {k: np.asarray(v).reshape(shape) for k, v in out.items()}
+    n = int(np.prod(shape))
+    varying = {k for k, v in leaves.items() if v.size > 1 and np.ptp(v) > 0}
+    flat = {k: (np.broadcast_to(v, shape).reshape(n) if k in varying else v.reshape(-1)[0])
+            for k, v in leaves.items()}
+    size = max(1, min(int(chunk), n))
+    parts = []
+    for lo in range(0, n, size):
+        m = min(size, n - lo)
+        # Pad the last chunk (one compiled kernel for all chunks); slices need no copy.
+        sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), n - 1)
+        pc = CoupledParams(**{k: jnp.asarray(v[sel] if k in varying else v)
+                              for k, v in flat.items()})
+        out = _analyze_jit(pc, environment, bool(abscissa), frozenset(varying), size)
+        parts.append({k: np.asarray(v)[:m] for k, v in out.items()})
+    if len(parts) == 1:
+        return {k: v.reshape(shape) for k, v in parts[0].items()}
+    return {k: np.concatenate([q[k] for q in parts]).reshape(shape) for k in parts[0]}

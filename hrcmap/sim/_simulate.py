@@ -8,8 +8,9 @@ Two integrators, both float64, one ``lax.scan`` over time, ``vmap`` over points:
   ramps are exact too. expm is a scaled-and-squared Taylor series per point (cheap next
   to the steps); the step stores Phi - I (increment form) to keep Phi ~ I from rounding.
 - ``"rk4"``: classical Runge-Kutta for anything nonlinear (the unilateral wall) or
-  switched (the supervisor of :mod:`hrcmap.sim._switching` decides at step starts; the
-  fuzzy ramp theta(t) is evaluated at the RK4 stage times).
+  switched. The supervisor of :mod:`hrcmap.sim._switching` decides at step starts, and
+  the controller samples the fuzzy ramp theta(t) there too and holds its gains over the
+  step (a digital controller's zero-order hold; the step is its sample period).
 
 ``"auto"`` picks ``exact`` for linear unswitched runs and ``rk4`` otherwise.
 
@@ -79,6 +80,25 @@ def _expm_taylor(M, order=14, max_squarings=30):
     return jax.lax.fori_loop(0, max_squarings, body, acc)
 
 
+_COS = [(-1) ** k / math.factorial(2 * k) for k in range(12)]
+_SIN = [(-1) ** k / math.factorial(2 * k + 1) for k in range(11)]
+
+
+def _sincos_0_pi(theta):
+    """(sin, cos) of theta in [0, pi] by Taylor series about pi/2 (|x| <= pi/2, error
+    < 4e-16): six times faster than jnp.sin + jnp.cos, which the switched step calls once
+    per step. theta_mod is validated to [0, pi] and a ramp stays between two such values."""
+    x = theta - math.pi / 2
+    x2 = x * x
+    c = _COS[-1]
+    for a in reversed(_COS[:-1]):
+        c = c * x2 + a
+    s = _SIN[-1]
+    for a in reversed(_SIN[:-1]):
+        s = s * x2 + a
+    return c, -s * x
+
+
 def _augmented(p: CoupledParams, environment: str):
     """M (9x9) of z = [x_R, x_H, v_R, v_H, x_Rr, x_Hr, v_Rr, v_Hr, 1], zdot = M z."""
     k_env = p.K_RE if environment == "spring" else 0.0
@@ -102,7 +122,8 @@ def _augmented(p: CoupledParams, environment: str):
 
 
 def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, integrator,
-                    switched, dt, n_steps, decimate, ramps=True):
+                    switched, dt, n_steps, decimate, ramps=True,
+                    enabled=(True, True, True, True)):
     """One point: scan over n_steps // decimate stored samples of `decimate` steps each."""
     bound = rules.diverge_bound
     x_Rr0, x_Hr0 = p.x_Rr, p.x_Hr
@@ -118,31 +139,39 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         x_Rr = reference(sup, t, x_Rr0, p.v_Rr, rules) if switched else x_Rr0 + p.v_Rr * t
         return x_Rr, x_Hr0 + p.v_Hr * t
 
-    def gains(t, sup):
+    def gains(th):
         if not switched:
             return p.K_Rp, p.K_Rf
-        th = theta_at(sup, t, rules)
-        return rules.K_nor_switch * jnp.sin(th), rules.K_nor_switch * jnp.cos(th)
+        s, c = _sincos_0_pi(th)
+        return rules.K_nor_switch * s, rules.K_nor_switch * c
 
-    def f(t, X, sup):
+    def f(t, X, x_Rr, K_Rp, K_Rf):
         x_R, x_H, v_R, v_H = X
-        x_Rr, x_Hr = refs(t, sup)
-        K_Rp, K_Rf = gains(t, sup)
+        x_Hr = x_Hr0 + p.v_Hr * t  # the human's intent is continuous
+        if not switched:  # an unswitched reference ramps continuously (exact integrator too)
+            x_Rr = x_Rr0 + p.v_Rr * t
         a_R, a_H, _, _ = accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p,
                                        environment)
         return (v_R, v_H, a_R, a_H)
 
-    def step(t, X, sup):
+    def step(t, X, sup, th=None):
         if integrator == "exact":
             lin = [G[i, 0] * X[0] + G[i, 1] * X[1] + G[i, 2] * X[2] + G[i, 3] * X[3] + c[i]
                    for i in range(4)]
             if ramps:  # static: the ramp term costs as much as the rest of the step
                 lin = [lin[i] + d[i] * t for i in range(4)]
             return tuple(X[i] + lin[i] for i in range(4))
-        k1 = f(t, X, sup)
-        k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), sup)
-        k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), sup)
-        k4 = f(t + dt, tuple(x + dt * k for x, k in zip(X, k3, strict=True)), sup)
+        # The controller samples theta (and so its gains) at the step start and holds them
+        # over the step, like the supervisor's decision: a digital controller's ZOH.
+        K = gains(th)
+        # A switched controller samples its reference (ZOH) as it samples its gains.
+        x_Rr = refs(t, sup)[0] if switched else None
+        k1 = f(t, X, x_Rr, *K)
+        k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), x_Rr,
+               *K)
+        k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), x_Rr,
+               *K)
+        k4 = f(t + dt, tuple(x + dt * k for x, k in zip(X, k3, strict=True)), x_Rr, *K)
         return tuple(x + dt / 6 * (a + 2 * b + 2 * c + d)
                      for x, a, b, c, d in zip(X, k1, k2, k3, k4, strict=True))
 
@@ -154,10 +183,11 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
     def inner(k, carry):
         X, sup, peak = carry
         t = k * dt
+        th = None
         if switched:
             F, F_E = forces(X)
-            sup = supervise(sup, t, X[0], F + F_E, F_E, rules)
-        X = step(t, X, sup)
+            sup, th = supervise(sup, t, X[0], F + F_E, F_E, rules, enabled)
+        X = step(t, X, sup, th)
         peak = jnp.maximum(peak, jnp.abs(coupling_force(X[0], X[1], p.K_HR)))
         return X, sup, peak
 
@@ -179,7 +209,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         F, F_E = forces(X)
         th = theta_at(sup, t, rules) if switched else jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf)
         x_Rr_t, _ = refs(t, sup)
-        rec = (*X, F, F_E, th, sup[0], x_Rr_t)
+        rec = (*X, F, F_E, th, sup[0].astype(jnp.int8), x_Rr_t)
         return (X, sup, peak, div, t_div), rec
 
     X0 = tuple(X0)
@@ -203,7 +233,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         "force_final": jnp.where(div, nan, F_fin),
         "x_R_final": jnp.where(div, nan, X[0]),
         "settling_time": jnp.where(div, nan, settle),
-        "switches": sup[-1],
+        "switches": sup[-1].astype(jnp.int32),
         "diverged": div,
         "t_diverged": t_div,
     }
@@ -212,12 +242,13 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
 
 
 @functools.partial(jax.jit, static_argnames=("environment", "integrator", "switched", "dt",
-                                             "n_steps", "decimate", "trajectory", "ramps"))
+                                             "n_steps", "decimate", "trajectory", "ramps",
+                                             "enabled"))
 def _simulate_batch(p, rules, X0, *, environment, integrator, switched, dt, n_steps, decimate,
-                    trajectory, ramps):
+                    trajectory, ramps, enabled):
     fn = functools.partial(_simulate_point, environment=environment, integrator=integrator,
                            switched=switched, dt=dt, n_steps=n_steps, decimate=decimate,
-                           ramps=ramps)
+                           ramps=ramps, enabled=enabled)
     out, traj = jax.vmap(fn)(p, rules, X0)
     return (out, traj) if trajectory else (out, None)
 
@@ -286,6 +317,9 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     flat = {k: np.broadcast_to(v, shape).reshape(n) for k, v in leaves.items()}
     X0f = np.broadcast_to(X0, shape + (4,)).reshape(n, 4)
     ramps = bool(np.any(flat["p.v_Rr"] != 0) or np.any(flat["p.v_Hr"] != 0))
+    # Rules that no point switches on are compiled out (static, like `ramps`).
+    enabled = tuple(bool(np.any(flat[f"r.{k}"] > 0)) for k in
+                    ("workspace_on", "task_on", "force_req_on", "safety_on"))
     if chunk < 1:
         raise InputError("simulate.chunk", "must be at least 1")
     size = min(int(chunk), n)
@@ -299,7 +333,7 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
         o, tj = _simulate_batch(pb, rb, jnp.asarray(X0f[idx]), environment=environment,
                                 integrator=integrator, switched=bool(switched), dt=float(dt),
                                 n_steps=n_steps, decimate=int(decimate),
-                                trajectory=bool(trajectory), ramps=ramps)
+                                trajectory=bool(trajectory), ramps=ramps, enabled=enabled)
         m = min(size, n - lo)
         outs.append({k: np.asarray(v)[:m] for k, v in o.items()})
         if tj is not None:

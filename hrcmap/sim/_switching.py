@@ -37,67 +37,80 @@ SupervisorState = tuple
 
 def mode_angle(rules: SwitchRules, mode):
     """The theta_mod a rule set assigns to a mode (1-4)."""
-    return jnp.select([mode == 1, mode == 2, mode == 3],
-                      [rules.theta_I, rules.theta_II, rules.theta_III], rules.theta_IV)
+    return jnp.where(mode == 1, rules.theta_I, jnp.where(
+        mode == 2, rules.theta_II, jnp.where(mode == 3, rules.theta_III, rules.theta_IV)))
 
 
 def initial_state(rules: SwitchRules) -> SupervisorState:
-    mode = jnp.asarray(rules.mode0).astype(jnp.int32)
+    # Everything is float64, the mode too (1.0-4.0): mixed int/bool/float lanes cost XLA
+    # conversions on every step of every point.
+    mode = jnp.asarray(rules.mode0, dtype=jnp.float64) + 0.0 * rules.theta_I
     th = mode_angle(rules, mode)
     zero = jnp.zeros_like(th)
-    return (mode, th, th, zero, jnp.ones_like(th, dtype=bool), jnp.zeros_like(th, dtype=bool),
-            zero, jnp.zeros_like(mode))
+    return (mode, th, th, zero, zero + 1.0, zero, zero, zero)
 
 
 def theta_at(state: SupervisorState, t, rules: SwitchRules):
     """theta(t) = theta_from + clip((t - t_s)/T, 0, 1) (theta_to - theta_from) (design 1.5)."""
     _, th0, th1, ts, *_ = state
-    T = rules.T_switch
-    frac = jnp.where(T > 0, jnp.clip((t - ts) / jnp.where(T > 0, T, 1.0), 0.0, 1.0), 1.0)
+    # 1/T, with a hard switch (T = 0) as an instant ramp: frac = 1 for any t > t_s (and
+    # supervise() itself returns the new angle at t = t_s). No division per step.
+    inv_T = jnp.where(rules.T_switch > 0, 1.0 / jnp.where(rules.T_switch > 0, rules.T_switch,
+                                                           1.0), 1e300)
+    frac = jnp.clip((t - ts) * inv_T, 0.0, 1.0)
     return th0 + frac * (th1 - th0)
 
 
 def reference(state: SupervisorState, t, x_Rr0, v_Rr, rules: SwitchRules):
     """Robot reference x_Rr(t): the ramp, a latched hold, or clipped to the workspace."""
     mode, *_, hold_on, hold_x, _ = state
-    x = jnp.where(hold_on, hold_x, x_Rr0 + v_Rr * t)
+    x = jnp.where(hold_on > 0, hold_x, x_Rr0 + v_Rr * t)
     lim = rules.x_ws1
     clip = (rules.workspace_on > 0) & (mode == 1)
     return jnp.where(clip, jnp.clip(x, -lim, lim), x)
 
 
-def supervise(state: SupervisorState, t, x_R, F_s, F_E, rules: SwitchRules) -> SupervisorState:
-    """One supervisor decision at time t from the measured x_R, F_s = F + F_E and F_E."""
+def supervise(state: SupervisorState, t, x_R, F_s, F_E, rules: SwitchRules,
+              enabled=(True, True, True, True)):
+    """One supervisor decision at time t from the measured x_R, F_s = F + F_E and F_E.
+
+    `enabled` (static: workspace, task, force requirement, safety) leaves out rules that
+    no point of the batch switches on; the per-point ``*_on`` flags still apply.
+
+    **Returns:** ``(state, theta)``: the new state and theta(t) under it (a change starts
+    its ramp from the current angle; a hard switch, T_switch = 0, jumps to the new one).
+    """
     mode, th0, th1, ts, armed, hold_on, hold_x, switches = state
     absF, ax = jnp.abs(F_s), jnp.abs(x_R)
     new = mode
     # Workspace limit (modes II-IV), thresholds lowered by ws_hyst for the level held.
-    level = jnp.select([new == 4, new == 3], [2, 1], 0)
-    h = rules.ws_hyst
-    want = jnp.where(ax >= rules.x_ws2 - h * (level >= 2), 2,
-                     jnp.where(ax >= rules.x_ws1 - h * (level >= 1), 1, 0))
-    ws_mode = jnp.select([want == 2, want == 1], [4, 3], 2)
-    new = jnp.where((rules.workspace_on > 0) & (new != 1), ws_mode, new)
-    # Task requirement: contact in drag-and-drop -> positive impedance.
-    new = jnp.where((rules.task_on > 0) & (new == 2) & (jnp.abs(F_E) > rules.F_contact), 3, new)
-    # Force requirement: Mode IV until |F_s| reaches F_req.
-    reached = (rules.force_req_on > 0) & (new == 4) & (absF >= rules.F_req)
-    target = jnp.asarray(rules.force_req_target).astype(jnp.int32)
-    new = jnp.where(reached, target, new)
-    hold_now = reached & (target == 1)
-    hold_x = jnp.where(hold_now, x_R, hold_x)
-    hold_on = hold_on | hold_now
-    # Safety: soften one step on a rising crossing of F_safe; re-arm below F_safe - hyst.
-    fire = (rules.safety_on > 0) & armed & (absF > rules.F_safe)
-    softer = jnp.select([new == 4, new == 1, new == 3], [3, 3, 2], 2)
-    new = jnp.where(fire, softer, new)
-    armed = jnp.where(fire, False, armed | (absF < rules.F_safe - rules.safety_hyst))
+    ws_on, task_on, force_on, safety_on = enabled
+    if ws_on:
+        h = rules.ws_hyst
+        want = jnp.where(ax >= rules.x_ws2 - h * (new >= 4), 4.0,
+                         jnp.where(ax >= rules.x_ws1 - h * (new >= 3), 3.0, 2.0))
+        new = jnp.where((rules.workspace_on > 0) & (new != 1), want, new)
+    if task_on:  # contact in drag-and-drop -> positive impedance
+        new = jnp.where((rules.task_on > 0) & (new == 2) & (jnp.abs(F_E) > rules.F_contact),
+                        3.0, new)
+    if force_on:  # Mode IV until |F_s| reaches F_req
+        reached = (rules.force_req_on > 0) & (new == 4) & (absF >= rules.F_req)
+        new = jnp.where(reached, rules.force_req_target, new)
+        hold_now = reached & (rules.force_req_target == 1)
+        hold_x = jnp.where(hold_now, x_R, hold_x)
+        hold_on = jnp.where(hold_now, 1.0, hold_on)
+    if safety_on:  # soften one step on a rising crossing of F_safe; re-arm below F_safe - h
+        fire = (rules.safety_on > 0) & (armed > 0) & (absF > rules.F_safe)
+        new = jnp.where(fire, jnp.where((new == 4) | (new == 1), 3.0, 2.0), new)
+        armed = jnp.where(fire, 0.0, jnp.where(absF < rules.F_safe - rules.safety_hyst, 1.0,
+                                               armed))
     # A change starts a ramp from the current angle (continuous theta).
     changed = new != mode
     th_now = theta_at(state, t, rules)
     th0 = jnp.where(changed, th_now, th0)
     th1 = jnp.where(changed, mode_angle(rules, new), th1)
     ts = jnp.where(changed, t, ts)
-    hold_on = hold_on & ~(changed & (new != 1))
-    return (new.astype(mode.dtype), th0, th1, ts, armed, hold_on, hold_x,
-            switches + changed.astype(switches.dtype))
+    if force_on:
+        hold_on = jnp.where(changed & (new != 1), 0.0, hold_on)
+    th_out = jnp.where(changed & ~(rules.T_switch > 0), th1, th_now)
+    return (new, th0, th1, ts, armed, hold_on, hold_x, switches + changed), th_out

@@ -72,7 +72,13 @@ def bench_simulation(n, duration, dt):
 
 
 def bench_solve_ivp(n_points, duration, dt):
-    """hrcmap RK4 vs a per-point solve_ivp loop at matched accuracy (stable points)."""
+    """hrcmap vs a per-point solve_ivp loop at matched accuracy, 201 output samples.
+
+    Two hrcmap set-ups a user would pick: the exact (ZOH) integrator stepping at the
+    output interval (it is exact for any step), and RK4 at `dt`. For each, solve_ivp's
+    tolerance is the loosest of 1e-4 ... 1e-12 whose error (against a DOP853 reference
+    at rtol 1e-13) is no larger than hrcmap's.
+    """
     from hrcmap.sim import system_matrices
 
     p = grid_points(n_points, seed=2, stable=True)
@@ -86,31 +92,36 @@ def bench_solve_ivp(n_points, duration, dt):
         refs.append(solve_ivp(fns[-1], (0, duration), np.zeros(4), method="DOP853",
                               rtol=1e-13, atol=1e-15, t_eval=t_eval).y[0])
     refs = np.array(refs)
-    dec = round(duration / dt) // 200
-    _, tr = simulate(p, duration=duration, dt=dt, integrator="rk4", trajectory=True,
-                     decimate=dec)
-    err_h = np.abs(tr["x_R"] - refs[:, 1:]).max()
-    chosen = None
-    for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12):
-        err = max(np.abs(solve_ivp(f, (0, duration), np.zeros(4), method="DOP853", rtol=rtol,
-                                   atol=rtol * 1e-3, t_eval=t_eval).y[0] - r).max()
-                  for f, r in zip(fns[:5], refs[:5], strict=True))
-        if err <= err_h:
-            chosen = rtol
-            break
-    chosen = chosen or 1e-12
 
-    def loop():
-        for f in fns:
-            solve_ivp(f, (0, duration), np.zeros(4), method="DOP853", rtol=chosen,
-                      atol=chosen * 1e-3, t_eval=t_eval)
+    def ivp_error(rtol):
+        return max(np.abs(solve_ivp(f, (0, duration), np.zeros(4), method="DOP853",
+                                    rtol=rtol, atol=rtol * 1e-3, t_eval=t_eval).y[0] - r).max()
+                   for f, r in zip(fns, refs, strict=True))
 
-    t_ivp = best_of(loop, reps=2)
     n_big = 16384
     pb = grid_points(n_big, seed=3, stable=True)
-    t_h = best_of(lambda: simulate(pb, duration=duration, dt=dt, integrator="rk4"))
-    return {"hrcmap_points_per_s": n_big / t_h, "solve_ivp_points_per_s": n_points / t_ivp,
-            "hrcmap_error": float(err_h), "solve_ivp_rtol": chosen}
+    rows = {}
+    for label, integ, step in (("exact", "exact", duration / 200), ("rk4", "rk4", dt)):
+        n_steps = round(duration / step)
+        _, tr = simulate(p, duration=duration, dt=step, integrator=integ, trajectory=True,
+                         decimate=n_steps // 200)
+        err_h = float(np.abs(tr["x_R"] - refs[:, 1:]).max())
+        chosen = next((r for r in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
+                       if ivp_error(r) <= max(err_h, 1e-13)), 1e-12)
+
+        def loop(chosen=chosen):
+            for f in fns:
+                solve_ivp(f, (0, duration), np.zeros(4), method="DOP853", rtol=chosen,
+                          atol=chosen * 1e-3, t_eval=t_eval)
+
+        t_ivp = best_of(loop, reps=2)
+        t_h = best_of(lambda integ=integ, step=step, n_steps=n_steps: simulate(
+            pb, duration=duration, dt=step, integrator=integ, decimate=n_steps // 200))
+        rows[label] = {"dt": step, "hrcmap_points_per_s": n_big / t_h,
+                       "solve_ivp_points_per_s": n_points / t_ivp, "hrcmap_error": err_h,
+                       "solve_ivp_rtol": chosen,
+                       "ratio": (n_big / t_h) / (n_points / t_ivp)}
+    return rows
 
 
 def bench_analysis(n):
@@ -186,10 +197,11 @@ def main():
                                    "memory"))
     print("simulation (point-steps/s): exact %.3g, rk4 %.3g, switched %.3g (switched/rk4 %.2f)"
           % (s["exact"], s["rk4"], s["switched"], s["switched"] / s["rk4"]))
-    print("vs solve_ivp (points/s, 5 s at dt 1e-3): hrcmap %.3g, solve_ivp %.3g (rtol %g): "
-          "ratio %.0fx; hrcmap max error %.2g"
-          % (v["hrcmap_points_per_s"], v["solve_ivp_points_per_s"], v["solve_ivp_rtol"],
-             v["hrcmap_points_per_s"] / v["solve_ivp_points_per_s"], v["hrcmap_error"]))
+    for label, r in v.items():
+        print("vs solve_ivp, %s dt %g (points/s, 5 s, 201 samples): hrcmap %.3g, solve_ivp "
+              "%.3g (rtol %g): ratio %.0fx; hrcmap max error %.2g"
+              % (label, r["dt"], r["hrcmap_points_per_s"], r["solve_ivp_points_per_s"],
+                 r["solve_ivp_rtol"], r["ratio"], r["hrcmap_error"]))
     print("analysis (points/s): verdict map %.3g, with spectral abscissa %.3g, numpy eigvals "
           "%.3g: ratios %.0fx / %.0fx"
           % (a["verdict_map_points_per_s"], a["full_map_points_per_s"],

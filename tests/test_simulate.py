@@ -241,3 +241,23 @@ def test_bad_simulation_input(kwargs, field):
     with pytest.raises(InputError) as exc:
         simulate(CoupledParams.create(), **kwargs)
     assert exc.value.field == field
+
+
+def test_exact_discretisation_matches_scipy_expm(x64):
+    import jax
+    import jax.numpy as jnp
+    from scipy.linalg import expm
+
+    from hrcmap.sim._simulate import _augmented, _zoh_rows
+
+    rng = np.random.default_rng(21)
+    for _ in range(10):
+        p = CoupledParams.create(K_Rp=rng.uniform(0, 10), K_Rf=rng.uniform(-5, 10),
+                                 K_RE=rng.uniform(0, 300), x_Er=0.05, v_Rr=rng.normal(),
+                                 v_Hr=rng.normal(), x_Rr=0.3, x_Hr=-0.2)
+        p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=float), p)
+        M = _augmented(p, "spring")
+        for dt in (1e-3, 0.05, 0.7):
+            ref = expm(np.asarray(M) * dt) - np.eye(9)
+            ours = np.array([[float(v) for v in row] for row in _zoh_rows(M, dt)])
+            assert_allclose(ours, ref[:4], atol=1e-14 * (1 + np.abs(ref).max()))

@@ -65,19 +65,57 @@ def step_count(duration: float, dt: float) -> int:
     return int(n)
 
 
-def _expm_taylor(M, order=14, max_squarings=30):
-    """expm of one small matrix: Taylor series on M / 2^s, then s squarings (s per point)."""
-    nrm = jnp.max(jnp.sum(jnp.abs(M), axis=0))
+def _mm(X, Y):
+    """Product of small matrices held as nested lists of (batched) scalars: elementwise
+    arithmetic that XLA fuses, far faster on CPU than a batched dot_general."""
+    return [[sum(X[i][k] * Y[k][j] for k in range(len(Y))) for j in range(len(Y[0]))]
+            for i in range(len(X))]
+
+
+def _zoh_rows(M, dt, order=12, max_squarings=60):
+    """Rows of X of expm(M dt) - I for the augmented M of :func:`_augmented`, using its
+    block structure M = [[A, B], [0, N]] with N^2 = 0 (references ramp linearly):
+    e^{N h} - I = N h exactly, so only the 4x4 and 4x5 blocks are multiplied, written
+    elementwise. Taylor series of order 12 on M dt / 2^s (norm <= 1/4, truncation below
+    1e-17), then s squarings; s is per point and a while loop stops squaring when every
+    point of a vmapped batch is done."""
+    A = [[M[i, j] * dt for j in range(4)] for i in range(4)]
+    B = [[M[i, 4 + j] * dt for j in range(5)] for i in range(4)]
+    col = [sum(jnp.abs(A[i][j]) for i in range(4)) for j in range(4)]
+    col += [sum(jnp.abs(B[i][j]) for i in range(4)) for j in range(5)]
+    nrm = functools.reduce(jnp.maximum, col + [jnp.asarray(dt)])
     s = jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(nrm, 1e-300) / 0.25)), 0, max_squarings)
-    Ms = M / (2.0**s)
-    # Horner form of sum_k Ms^k / k!, less the identity (increment form).
-    acc = Ms / order
-    for k in range(order - 1, 0, -1):
-        acc = Ms / k + Ms @ acc / k
-    # (I + E)^2 - I = 2E + E^2: square in increment form.
-    def body(i, E):
-        return jnp.where(i < s, 2.0 * E + E @ E, E)
-    return jax.lax.fori_loop(0, max_squarings, body, acc)
+    scale = 2.0**-s
+    As = [[a * scale for a in row] for row in A]
+    Bs = [[b * scale for b in row] for row in B]
+    h = dt * scale
+
+    def times_N(Bm, c):  # Bm @ (c N): N moves v_Rr, v_Hr (cols 2, 3) into x_Rr, x_Hr (0, 1)
+        return [[0.0, 0.0, c * r[0], c * r[1], 0.0] for r in Bm]
+
+    def add(*Ms):
+        return [[sum(m[i][j] for m in Ms) for j in range(len(Ms[0][0]))]
+                for i in range(len(Ms[0]))]
+
+    def smul(c, X):
+        return [[c * x for x in row] for row in X]
+
+    aA, aB = smul(1.0 / order, As), smul(1.0 / order, Bs)
+    for k in range(order - 1, 0, -1):  # Horner: acc <- (Ms / k)(I + acc), top rows only
+        aB = smul(1.0 / k, add(_mm(As, aB), Bs, times_N(Bs, h / (k + 1))))
+        aA = smul(1.0 / k, add(As, _mm(As, aA)))
+
+    def body(carry):  # (I + E)^2 - I = 2E + E^2 by blocks, E_NN = hh N
+        i, EA, EB, hh = carry
+        EB = add(smul(2.0, EB), _mm(EA, EB), times_N(EB, hh))
+        EA = add(smul(2.0, EA), _mm(EA, EA))
+        return i + 1, EA, EB, 2.0 * hh
+
+    zero = jnp.zeros_like(s)
+    aA = [[zero + x for x in row] for row in aA]
+    aB = [[zero + x for x in row] for row in aB]
+    _, EA, EB, _ = jax.lax.while_loop(lambda c: c[0] < s, body, (zero, aA, aB, zero + h))
+    return [EA[i] + EB[i] for i in range(4)]
 
 
 _COS = [(-1) ** k / math.factorial(2 * k) for k in range(12)]
@@ -129,11 +167,11 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
     x_Rr0, x_Hr0 = p.x_Rr, p.x_Hr
 
     if integrator == "exact":
-        G = _expm_taylor(_augmented(p, environment) * dt)[:4, :]
+        G = _zoh_rows(_augmented(p, environment), dt)
         # References ramp linearly, so their contribution over a step is c + d t.
         zr = (x_Rr0, x_Hr0, p.v_Rr, p.v_Hr, 1.0)
-        c = [sum(G[i, 4 + j] * zr[j] for j in range(5)) for i in range(4)]
-        d = [G[i, 4] * p.v_Rr + G[i, 5] * p.v_Hr for i in range(4)] if ramps else None
+        c = [sum(G[i][4 + j] * zr[j] for j in range(5)) for i in range(4)]
+        d = [G[i][4] * p.v_Rr + G[i][5] * p.v_Hr for i in range(4)] if ramps else None
 
     def refs(t, sup):
         x_Rr = reference(sup, t, x_Rr0, p.v_Rr, rules) if switched else x_Rr0 + p.v_Rr * t
@@ -156,7 +194,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
 
     def step(t, X, sup, th=None):
         if integrator == "exact":
-            lin = [G[i, 0] * X[0] + G[i, 1] * X[1] + G[i, 2] * X[2] + G[i, 3] * X[3] + c[i]
+            lin = [G[i][0] * X[0] + G[i][1] * X[1] + G[i][2] * X[2] + G[i][3] * X[3] + c[i]
                    for i in range(4)]
             if ramps:  # static: the ramp term costs as much as the rest of the step
                 lin = [lin[i] + d[i] * t for i in range(4)]

@@ -12,20 +12,10 @@ import pytest
 import scipy.linalg
 from click.testing import CliRunner
 
-from hrcmap._errors import InputError
+from hrcmap.cli import _Group  # noqa: E402  (InputError -> one line, exit 2)
 from hrcmap.cli import otg as otg_cli
 from hrcmap.cli import penducobot as pb_cli
 from hrcmap.sim import penducobot as pb
-
-
-class _Group(click.Group):
-    # the same conversion as hrcmap.cli._Group: InputError -> one line, exit code 2
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except InputError as exc:
-            click.echo(f"error: {exc.field}: {exc.message}", err=True)
-            ctx.exit(2)
 
 
 @click.group(cls=_Group)

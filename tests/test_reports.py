@@ -9,7 +9,6 @@ import tomllib
 from html.parser import HTMLParser
 from pathlib import Path
 
-import click
 import numpy as np
 import pypdf
 import pytest
@@ -58,17 +57,9 @@ def run5(tmp_path_factory):
 
 def _cli():
     """A group like hrcmap.cli's (InputError -> one stderr line, exit 2) with our commands."""
-    from hrcmap.cli import report, reproduce
+    from hrcmap.cli import _Group, report, reproduce
 
-    class Group(click.Group):
-        def invoke(self, ctx):
-            try:
-                return super().invoke(ctx)
-            except InputError as exc:
-                click.echo(f"error: {exc.field}: {exc.message}", err=True)
-                ctx.exit(2)
-
-    group = Group()
+    group = _Group()
     group.add_command(report.command)
     group.add_command(reproduce.command)
     return group

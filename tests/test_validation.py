@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import math
 
-import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -178,15 +177,7 @@ def test_parse_points():
         parse_points("K_Rp=1", ds)
 
 
-class _Group(click.Group):
-    """The same InputError handling as hrcmap.cli._Group."""
-
-    def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except InputError as exc:
-            click.echo(f"error: {exc.field}: {exc.message}", err=True)
-            ctx.exit(2)
+from hrcmap.cli import _Group  # noqa: E402  (InputError -> one line, exit 2)
 
 
 @pytest.fixture()

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._x64 import float64
-from ..sim._coupled import check_environment, coupling_force, mode_of
+from ..sim._coupled import check_environment, coupling_force, mode_of, stiffness_damping
 from ..sim._params import CoupledParams
 
 __all__ = [
@@ -39,30 +39,6 @@ __all__ = [
 ]
 
 BOUNDARY_STABLE, BOUNDARY_DIVERGENCE, BOUNDARY_FLUTTER = 0, 1, 2
-
-
-def stiffness_damping(p: CoupledParams, environment: str = "none"):
-    """Entries of S and D (design.md 1), with a ``spring`` environment through the sensor.
-
-    S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR], [K_Hf K_HR, K_Hp + K_Hf K_HR]] and
-    D = diag(K_Rd + K_Rf D_RE, K_Hd), with K_RE = D_RE = 0 unless ``"spring"``.
-
-    **Arguments:**
-
-    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
-    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
-      force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
-
-    **Returns:** ``(s11, s12, s21, s22, d1, d2)``: the entries of S in 1/s^2 and the
-    diagonal of D in 1/s, each with the broadcast shape of `p`'s leaves.
-    """
-    k_env = p.K_RE if environment == "spring" else 0.0
-    d_env = p.D_RE if environment == "spring" else 0.0
-    s11 = p.K_Rp + p.K_Rf * (p.K_HR + k_env)
-    s12 = p.K_Rf * p.K_HR
-    s21 = p.K_Hf * p.K_HR
-    s22 = p.K_Hp + p.K_Hf * p.K_HR
-    return s11, s12, s21, s22, p.K_Rd + p.K_Rf * d_env, p.K_Hd
 
 
 def char_poly(s11, s12, s21, s22, d1, d2):

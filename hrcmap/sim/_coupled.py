@@ -30,6 +30,7 @@ __all__ = [
     "theta_of",
     "MODE_NAMES",
     "check_environment",
+    "stiffness_damping",
 ]
 
 MODE_NAMES = {0: "undefined", 1: "I position", 2: "II drag-and-drop",
@@ -121,6 +122,30 @@ def accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p: CoupledParams,
     return a_R, a_H, F, F_E
 
 
+def stiffness_damping(p: CoupledParams, environment: str = "none"):
+    """Entries of S and D (design.md 1), with a ``spring`` environment through the sensor.
+
+    S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR], [K_Hf K_HR, K_Hp + K_Hf K_HR]] and
+    D = diag(K_Rd + K_Rf D_RE, K_Hd), with K_RE = D_RE = 0 unless ``"spring"``.
+
+    **Arguments:**
+
+    - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
+    - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
+      force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
+
+    **Returns:** ``(s11, s12, s21, s22, d1, d2)``: the entries of S in 1/s^2 and the
+    diagonal of D in 1/s, each with the broadcast shape of `p`'s leaves.
+    """
+    k_env = p.K_RE if environment == "spring" else 0.0
+    d_env = p.D_RE if environment == "spring" else 0.0
+    s11 = p.K_Rp + p.K_Rf * (p.K_HR + k_env)
+    s12 = p.K_Rf * p.K_HR
+    s21 = p.K_Hf * p.K_HR
+    s22 = p.K_Hp + p.K_Hf * p.K_HR
+    return s11, s12, s21, s22, p.K_Rd + p.K_Rf * d_env, p.K_Hd
+
+
 def system_matrices(p: CoupledParams, environment: str = "none"):
     """(A, E) of the linear model Xdot = A X + E X_r + e for one point (design.md 1).
 
@@ -142,10 +167,9 @@ def system_matrices(p: CoupledParams, environment: str = "none"):
     check_environment(environment)
     g = {k: float(np.asarray(v)) for k, v in p.as_dict().items()}
     k_env = g["K_RE"] if environment == "spring" else 0.0
-    d_env = g["D_RE"] if environment == "spring" else 0.0
-    S = np.array([[g["K_Rp"] + g["K_Rf"] * (g["K_HR"] + k_env), g["K_Rf"] * g["K_HR"]],
-                  [g["K_Hf"] * g["K_HR"], g["K_Hp"] + g["K_Hf"] * g["K_HR"]]])
-    D = np.diag([g["K_Rd"] + g["K_Rf"] * d_env, g["K_Hd"]])
+    s11, s12, s21, s22, d1, d2 = stiffness_damping(CoupledParams(**g), environment)
+    S = np.array([[s11, s12], [s21, s22]])
+    D = np.diag([d1, d2])
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-S, -D]])
     E = np.array([[0.0, 0.0], [0.0, 0.0], [g["K_Rp"], 0.0], [0.0, g["K_Hp"]]])
     e = np.array([0.0, 0.0, g["K_Rf"] * k_env * g["x_Er"], 0.0])

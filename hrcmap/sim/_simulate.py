@@ -29,7 +29,13 @@ import numpy as np
 
 from .._errors import InputError
 from .._x64 import float64
-from ._coupled import accelerations, check_environment, coupling_force, environment_force
+from ._coupled import (
+    accelerations,
+    check_environment,
+    coupling_force,
+    environment_force,
+    stiffness_damping,
+)
 from ._params import CoupledParams, SwitchRules
 from ._switching import initial_state, reference, supervise, theta_at
 
@@ -140,18 +146,14 @@ def _sincos_0_pi(theta):
 def _augmented(p: CoupledParams, environment: str):
     """M (9x9) of z = [x_R, x_H, v_R, v_H, x_Rr, x_Hr, v_Rr, v_Hr, 1], zdot = M z."""
     k_env = p.K_RE if environment == "spring" else 0.0
-    d_env = p.D_RE if environment == "spring" else 0.0
-    s11 = p.K_Rp + p.K_Rf * (p.K_HR + k_env)
-    s12 = p.K_Rf * p.K_HR
-    s21 = p.K_Hf * p.K_HR
-    s22 = p.K_Hp + p.K_Hf * p.K_HR
+    s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
     z = jnp.zeros_like(s11)
     one = z + 1.0
     rows = [
         [z, z, one, z, z, z, z, z, z],
         [z, z, z, one, z, z, z, z, z],
-        [-s11, -s12, -(p.K_Rd + p.K_Rf * d_env), z, p.K_Rp, z, z, z, p.K_Rf * k_env * p.x_Er],
-        [-s21, -s22, z, -p.K_Hd, z, p.K_Hp, z, z, z],
+        [-s11, -s12, -d1, z, p.K_Rp, z, z, z, p.K_Rf * k_env * p.x_Er],
+        [-s21, -s22, z, -d2, z, p.K_Hp, z, z, z],
         [z, z, z, z, z, z, one, z, z],
         [z, z, z, z, z, z, z, one, z],
         [z] * 9, [z] * 9, [z] * 9,

@@ -143,8 +143,26 @@ def bench_analysis(n):
         return ev.real.max(axis=1) < 0
 
     t_np = best_of(numpy_eigs)
+    t_kernel = _kernel_time(p, n)
     return {"verdict_map_points_per_s": n / t_fast, "full_map_points_per_s": n / t_full,
+            "verdict_kernel_points_per_s": n / t_kernel,
             "numpy_eigvals_points_per_s": m / t_np}
+
+
+def _kernel_time(p, n):
+    """Compute only: the jitted verdict kernel on arrays already in JAX (no numpy in/out)."""
+    import jax
+    import jax.numpy as jnp
+
+    from hrcmap.analysis._stability import _analyze_jit
+
+    with jax.enable_x64(True):
+        leaves = {k: np.asarray(v, dtype=np.float64) for k, v in p.as_dict().items()}
+        varying = frozenset(k for k, v in leaves.items() if v.size > 1)
+        pc = CoupledParams(**{k: jnp.asarray(v if k in varying else v.reshape(-1)[0])
+                              for k, v in leaves.items()})
+        return best_of(lambda: jax.block_until_ready(
+            _analyze_jit(pc, "none", False, varying, n)))
 
 
 _MEM_SCRIPT = """
@@ -202,9 +220,10 @@ def main():
               "%.3g (rtol %g): ratio %.0fx; hrcmap max error %.2g"
               % (label, r["dt"], r["hrcmap_points_per_s"], r["solve_ivp_points_per_s"],
                  r["solve_ivp_rtol"], r["ratio"], r["hrcmap_error"]))
-    print("analysis (points/s): verdict map %.3g, with spectral abscissa %.3g, numpy eigvals "
-          "%.3g: ratios %.0fx / %.0fx"
-          % (a["verdict_map_points_per_s"], a["full_map_points_per_s"],
+    print("analysis (points/s): verdict map %.3g (compute only %.3g), with spectral abscissa "
+          "%.3g, numpy eigvals %.3g: ratios %.0fx / %.0fx"
+          % (a["verdict_map_points_per_s"], a["verdict_kernel_points_per_s"],
+             a["full_map_points_per_s"],
              a["numpy_eigvals_points_per_s"],
              a["verdict_map_points_per_s"] / a["numpy_eigvals_points_per_s"],
              a["full_map_points_per_s"] / a["numpy_eigvals_points_per_s"]))

@@ -187,6 +187,15 @@ class Certificate:
 # ------------------------------------------------------------------------ model matrices
 
 
+def _columns(params: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """Every CoupledParams field as a flat float64 array, broadcast together (missing
+    fields take their registered defaults)."""
+    vals = {n: np.asarray(params.get(n, PARAMETERS[n].default), dtype=np.float64)
+            for n in MODEL_FIELDS}
+    shape = np.broadcast_shapes(*(v.shape for v in vals.values()))
+    return {k: np.broadcast_to(v, shape).reshape(-1) for k, v in vals.items()}
+
+
 def coupled_matrices(params: Mapping[str, Any], environment: str = "none") -> np.ndarray:
     """Stack of A matrices (N, 4, 4) of the coupled model for flat parameter arrays.
 
@@ -200,10 +209,7 @@ def coupled_matrices(params: Mapping[str, Any], environment: str = "none") -> np
     - `environment`: ``"none"``, ``"spring"`` (in A) or ``"wall"`` (out of contact).
     """
     check_environment(environment)
-    vals = {n: np.asarray(params.get(n, PARAMETERS[n].default), dtype=np.float64)
-            for n in MODEL_FIELDS}
-    shape = np.broadcast_shapes(*(v.shape for v in vals.values()))
-    vals = {k: np.broadcast_to(v, shape).reshape(-1) for k, v in vals.items()}
+    vals = _columns(params)
     s11, s12, s21, s22, d1, d2 = stiffness_damping(CoupledParams(**vals), environment)
     N = vals["K_Rp"].shape[0]
     A = np.zeros((N, 4, 4))
@@ -239,20 +245,14 @@ def lyapunov_batch(A: np.ndarray, Q: np.ndarray | None = None) -> np.ndarray:
     **Arguments:** `A` of shape (N, n, n) (or (n, n)); `Q` broadcastable to it.
     **Returns:** P of the same shape (NaN where the Kronecker system is singular).
     """
-    A = np.asarray(A, dtype=np.float64)
-    single = A.ndim == 2
-    A = A[None] if single else A
-    N, n, _ = A.shape
-    Q = np.broadcast_to(np.eye(n) if Q is None else np.asarray(Q, dtype=np.float64),
-                        (N, n, n))
-    eye = np.eye(n)
-    At = np.swapaxes(A, 1, 2)
-    # K[(i,j),(k,l)] = A_ki delta_jl + delta_ik A_lj  (coefficient of P_kl in L_ij)
-    K = (At[:, :, None, :, None] * eye[None, None, :, None, :]
-         + eye[None, :, None, :, None] * At[:, None, :, None, :]).reshape(N, n * n, n * n)
-    P = _batched_solve(K, -Q.reshape(N, n * n))
-    P = _sym(P.reshape(N, n, n))
-    return P[0] if single else P
+    def kron(At, n):
+        eye = np.eye(n)
+        # K[(i,j),(k,l)] = A_ki delta_jl + delta_ik A_lj  (coefficient of P_kl in L_ij)
+        return (At[:, :, None, :, None] * eye[None, None, :, None, :]
+                + eye[None, :, None, :, None] * At[:, None, :, None, :]
+                ).reshape(-1, n * n, n * n)
+
+    return _kronecker_solve(A, Q, kron)
 
 
 def discrete_lyapunov_batch(Ad: np.ndarray, Q: np.ndarray | None = None) -> np.ndarray:
@@ -260,16 +260,25 @@ def discrete_lyapunov_batch(Ad: np.ndarray, Q: np.ndarray | None = None) -> np.n
 
     Equivalent to ``scipy.linalg.solve_discrete_lyapunov(Ad.T, Q)`` per matrix.
     """
-    Ad = np.asarray(Ad, dtype=np.float64)
-    single = Ad.ndim == 2
-    Ad = Ad[None] if single else Ad
-    N, n, _ = Ad.shape
+    def kron(At, n):
+        # (Ad^T P Ad)_ij = sum_kl Ad_ki P_kl Ad_lj  ->  K[(i,j),(k,l)] = At_ik At_jl
+        K = (At[:, :, None, :, None] * At[:, None, :, None, :]).reshape(-1, n * n, n * n)
+        return K - np.eye(n * n)
+
+    return _kronecker_solve(Ad, Q, kron)
+
+
+def _kronecker_solve(A, Q, kron):
+    """Solve L(P) = -Q for a stack of matrices A (or one (n, n) matrix), Q defaulting to
+    I, where ``kron(A^T, n)`` is the (N, n^2, n^2) matrix of the linear map L on the
+    row-major vec(P). **Returns:** the symmetrised P, of the shape of A."""
+    A = np.asarray(A, dtype=np.float64)
+    single = A.ndim == 2
+    A = A[None] if single else A
+    N, n, _ = A.shape
     Q = np.broadcast_to(np.eye(n) if Q is None else np.asarray(Q, dtype=np.float64),
                         (N, n, n))
-    At = np.swapaxes(Ad, 1, 2)
-    # (Ad^T P Ad)_ij = sum_kl Ad_ki P_kl Ad_lj  ->  K[(i,j),(k,l)] = At_ik At_jl
-    K = (At[:, :, None, :, None] * At[:, None, :, None, :]).reshape(N, n * n, n * n)
-    K = K - np.eye(n * n)
+    K = kron(np.swapaxes(A, 1, 2), n)
     P = _batched_solve(K, -Q.reshape(N, n * n))
     P = _sym(P.reshape(N, n, n))
     return P[0] if single else P
@@ -521,6 +530,19 @@ def certify_points(params: Mapping[str, np.ndarray], environment: str = "none",
 # ------------------------------------------------------------------- common-P SDP (DPP)
 
 
+def _solve_clarabel(problem: cp.Problem) -> str | None:
+    """Solve `problem` with Clarabel, its "may be inaccurate" warnings silenced (every
+    result is re-verified in float64 anyway). **Returns:** None, or on a solver error the
+    one-line status ``"solver_error: ..."`` (at most 200 characters)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        return f"solver_error: {exc}".splitlines()[0][:200]
+    return None
+
+
 class _CommonLyapunovSDP:
     """min trace(P) s.t. P >= I, A_k^T P + P A_k + 2 alpha P <= -I (k = 1..m); DPP."""
 
@@ -539,12 +561,9 @@ class _CommonLyapunovSDP:
         for par, Ak in zip(self.A, matrices, strict=True):
             par.value = Ak
         self.alpha.value = float(alpha)
-        try:
-            with warnings.catch_warnings():  # "may be inaccurate": we re-verify anyway
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as exc:
-            return f"solver_error: {exc}".splitlines()[0][:200], None
+        error = _solve_clarabel(self.problem)
+        if error is not None:
+            return error, None
         status = self.problem.status
         if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.P.value is not None:
             return status, np.array(self.P.value, dtype=np.float64)
@@ -900,6 +919,22 @@ def exact_theta_boundary(theta_lo: float, theta_hi: float, K_nor: float,
     return float(a)
 
 
+def _bisect_certified(attempt, a: float, b: float, tol: float, trials: list) -> float:
+    """Bisection of [a, b], `a` certified and `b` not, for the largest value that
+    ``attempt(value, False)`` certifies, to within `tol`; a failed solve counts as not
+    certified (conservative either way). Each attempt is appended to `trials` as
+    (value, status). **Returns:** the largest certified value found (`a` if none)."""
+    while b - a > tol:
+        mid = 0.5 * (a + b)
+        c = attempt(mid, False)
+        trials.append((mid, c.status))
+        if c.certified:
+            a = mid
+        else:
+            b = mid
+    return a
+
+
 def largest_certified_interval(theta_lo: float = math.pi / 2, theta_hi: float | None = None,
                                *, K_nor: float | None = None,
                                base: Mapping[str, Any] | None = None,
@@ -961,21 +996,10 @@ def largest_certified_interval(theta_lo: float = math.pi / 2, theta_hi: float | 
     first = attempt(theta_lo, False)
     trials.append((theta_lo, first.status))
     if first.certified:
-        best = theta_lo
-        a, b = theta_lo, min(theta_hi, th_exact)
+        b = min(theta_hi, th_exact)
         c = attempt(b, False)
         trials.append((b, c.status))
-        if c.certified:
-            best = b
-        else:
-            while b - a > tol:
-                mid = 0.5 * (a + b)
-                c = attempt(mid, False)
-                trials.append((mid, c.status))
-                if c.certified:
-                    a = best = mid
-                else:  # not certified or solver failed: conservative either way
-                    b = mid
+        best = b if c.certified else _bisect_certified(attempt, theta_lo, b, tol, trials)
     cert = first if best is None else attempt(best, True)
     cert.wall_time = time.perf_counter() - t0
     cert.details.update({
@@ -1009,16 +1033,10 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
 
     - `box`: parameter name -> number or [lo, hi] for names in :data:`A_PARAMETERS`; the
       intervals are shrunk together (a number stays fixed).
-    - `theta_mod`: switch angle in rad, a number or [lo, hi] (Z23 eq. 6); its arc is
-      replaced by :func:`arc_cover`; not combinable with K_Rp/K_Rf in `box`. Default
-      None: the gains come from `box` or `base` (or, if `K_nor` is given, theta_mod takes
-      its registered default, pi/4).
-    - `K_nor`: gain magnitude in 1/s^2, a number or [lo, hi] (default None: its registered
-      default, 10, when `theta_mod` is given).
-    - `base`: parameter name -> fixed value for everything not in the set (default None:
-      registered defaults).
-    - `environment`: ``"none"`` (default), ``"spring"`` (in A) or ``"wall"`` (out of
-      contact).
+    - `theta_mod`, `K_nor`, `base`, `environment`: the gain set (an arc or K_Rp/K_Rf),
+      the fixed values of everything else and the environment, passed on unchanged to
+      :func:`certify_region` and documented there (defaults None, None, None,
+      ``"none"``).
     - `tol`: bisection tolerance on the scale s (default 1e-3).
     - `max_overshoot`: relative overshoot of the arc's polygon, see :func:`arc_cover`
       (default 5e-3).
@@ -1050,15 +1068,7 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
         c0 = attempt(0.0, False)
         trials.append((0.0, c0.status))
         if c0.certified:
-            a, b, best = 0.0, 1.0, 0.0
-            while b - a > tol:
-                mid = 0.5 * (a + b)
-                cm = attempt(mid, False)
-                trials.append((mid, cm.status))
-                if cm.certified:
-                    a = best = mid
-                else:
-                    b = mid
+            best = _bisect_certified(attempt, 0.0, 1.0, tol, trials)
         else:
             c = c0
     cert = c if best is None else attempt(best, True)

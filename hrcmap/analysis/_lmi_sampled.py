@@ -42,13 +42,13 @@ import scipy.linalg as sla
 
 from .._errors import InputError
 from ..sim._coupled import check_environment
-from ..sim._params import MODEL_FIELDS, PARAMETERS
 from ._lmi import (
     CERTIFIED,
     NOT_CERTIFIED,
     RTOL,
     SOLVER_FAILED,
     Certificate,
+    _columns,
     _full_point,
     _normalise,
     _spec_norm,
@@ -71,11 +71,10 @@ __all__ = [
 LAWS = ("acceleration", "velocity")
 
 
-def _columns(params: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    vals = {n: np.asarray(params.get(n, PARAMETERS[n].default), dtype=np.float64)
-            for n in MODEL_FIELDS}
-    shape = np.broadcast_shapes(*(v.shape for v in vals.values()))
-    return {k: np.broadcast_to(v, shape).reshape(-1) for k, v in vals.items()}
+def _check_law(law: str) -> None:
+    if law not in LAWS:
+        raise InputError("sampled.law", f"unknown law '{law}'; choose one of "
+                         + ", ".join(LAWS))
 
 
 def _open_loop(params, law, environment, d_v):
@@ -89,9 +88,7 @@ def _open_loop(params, law, environment, d_v):
         B = np.zeros((N, 4, 1))
         B[:, 2, 0] = 1.0
         return A0, B, K
-    if law != "velocity":
-        raise InputError("sampled.law", f"unknown law '{law}'; choose one of "
-                         + ", ".join(LAWS))
+    _check_law(law)
     c = _columns(params)
     # State [x_R, x_H, v_H, u_prev]; continuous part x_R' = u, human as in A.
     A0 = np.zeros((N, 4, 4))
@@ -233,16 +230,8 @@ def max_stable_period(params: Mapping[str, Any], law: str = "acceleration",
 
     **Arguments:**
 
-    - `params`: parameter name -> scalar or array (broadcast together and flattened to N
-      points); missing :class:`~hrcmap.sim.CoupledParams` fields take their registered
-      defaults.
-    - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every period and held) or
-      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
-      docstring.
-    - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
-      ``"wall"`` (out of contact).
-    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
-      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+    - `params`, `law`, `environment`, `d_v`: the points and the sampled loop, as for
+      :func:`sampled_matrices` (defaults ``"acceleration"``, ``"none"``, 0).
     - `h_min`: smallest period of the grid in s (default 1e-5).
     - `h_max`: largest period of the grid in s (default 1.0).
     - `n_grid`: number of geometrically spaced grid periods (default 80).
@@ -289,13 +278,8 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
     - `point`: parameter name -> number for one point (missing fields take their
       registered defaults; ``K_nor``/``theta_mod`` are resolved to K_Rp/K_Rf, Z23 eq. 6).
     - `period`: sample period h in s, positive and finite.
-    - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every h and held) or
-      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
-      docstring.
-    - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
-      ``"wall"`` (out of contact).
-    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
-      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+    - `law`, `environment`, `d_v`: the sampled loop, as for :func:`sampled_matrices`
+      (defaults ``"acceleration"``, ``"none"``, 0).
     - `h_max`: upper end of the search for ``max_stable_period`` in s (default 1.0).
     - `rtol`: relative tolerance of the float64 re-check, as in
       :func:`hrcmap.analysis.verify_discrete` (default 1e-12).
@@ -308,9 +292,7 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
     if not (period > 0 and math.isfinite(period)):
         raise InputError("sampled.period", f"the period must be a positive number of "
                          f"seconds, got {period!r}")
-    if law not in LAWS:
-        raise InputError("sampled.law", f"unknown law '{law}'; choose one of "
-                         + ", ".join(LAWS))
+    _check_law(law)
     full = _full_point(point)
     Ad = sampled_matrices(full, period, law, environment, d_v)
     r = certify_discrete_batch(Ad, rtol)

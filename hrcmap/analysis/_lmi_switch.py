@@ -30,7 +30,6 @@ import functools
 import itertools
 import math
 import time
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -49,6 +48,7 @@ from ._lmi import (
     Certificate,
     Verification,
     _matrices_of,
+    _solve_clarabel,
     _spec_norm,
     _sym,
     common_lyapunov,
@@ -102,6 +102,14 @@ def mode_vertices(modes: Sequence[Any], *, thetas: Mapping[str, float] | None = 
     return out
 
 
+def _require_modes(modes, environment: str, field: str) -> None:
+    """Check that a family given without matrices names its modes, and the environment
+    its matrices are built for."""
+    if modes is None:
+        raise InputError(field, "give the modes or their matrices")
+    check_environment(environment)
+
+
 def certify_switching(matrix_sets: Sequence[Sequence[np.ndarray]] | None = None, *,
                       modes: Sequence[Any] | None = None, environment: str = "none",
                       maximize_decay: bool = True, rtol: float = RTOL,
@@ -134,9 +142,7 @@ def certify_switching(matrix_sets: Sequence[Sequence[np.ndarray]] | None = None,
     t0 = time.perf_counter()
     verts: list = []
     if matrix_sets is None:
-        if modes is None:
-            raise InputError("switching", "give the modes or their matrices")
-        check_environment(environment)
+        _require_modes(modes, environment, "switching")
         vsets = mode_vertices(modes, **mode_kwargs)
         matrix_sets = [_matrices_of(v, environment) for v in vsets]
         verts = [dict(v, mode=_mode_number(m, "switching.modes"))
@@ -178,12 +184,9 @@ class _DwellSDP:
             Phi = sla.expm(A * T)
             self.A[i].value = A
             self.K[i].value = np.kron(Phi.T, Phi.T)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as exc:
-            return f"solver_error: {exc}".splitlines()[0][:200], None
+        error = _solve_clarabel(self.problem)
+        if error is not None:
+            return error, None
         st = self.problem.status
         if st in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and all(P.value is not None
                                                               for P in self.P):
@@ -261,9 +264,7 @@ def certify_dwell(matrices: Sequence[np.ndarray] | None = None, *,
     t0 = time.perf_counter()
     verts: list = []
     if matrices is None:
-        if modes is None:
-            raise InputError("dwell", "give the modes or their matrices")
-        check_environment(environment)
+        _require_modes(modes, environment, "dwell")
         if mode_kwargs.get("human"):
             raise InputError("dwell.human", "a dwell-time certificate is per parameter "
                              "point (exp(A T) is not multi-affine): give fixed values")

@@ -259,6 +259,19 @@ def _boundary_overlays(ax, ds, x, y, handles, plt, certified=True):
     return data
 
 
+def _finish_plane(ax, ds, x, y, handles, plt, modes: bool = True):
+    """Axis labels and the legend (`handles`) below a map over (x, y); with `modes`, first
+    the mode regions (:func:`_mode_overlay`) and axis limits at the grid's extent."""
+    if modes:
+        _mode_overlay(ax, ds, x, y, handles, plt)
+        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
+        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+              ncol=2, fontsize=7.5, frameon=False)
+
+
 # ----------------------------------------------------------------------------- maps
 
 
@@ -297,13 +310,7 @@ def stability_figure(ds, key: str = "stability_map", title: str | None = None,
         handles = [plt.Rectangle((0, 0), 1, 1, color=c, label=n)
                    for c, n in zip(_CLASS_COLORS, _CLASS_NAMES, strict=True)]
         data = _boundary_overlays(ax, ds, x, y, handles, plt)
-        _mode_overlay(ax, ds, x, y, handles, plt)
-        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
-        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
-                  ncol=2, fontsize=7.5, frameon=False)
+        _finish_plane(ax, ds, x, y, handles, plt)
         data.update(x=ds[x].values, y=ds[y].values, boundary=b)
         shape = f"{ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
     elif len(dims) == 1:
@@ -388,13 +395,7 @@ def force_figure(ds, variable: str = "force_eq", key: str = "force_map",
         fig.colorbar(mesh, ax=ax, label=f"{name} (N)", extend="max")
         handles: list = []
         data = _boundary_overlays(ax, ds, x, y, handles, plt, certified=False)
-        _mode_overlay(ax, ds, x, y, handles, plt)
-        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
-        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
-                  ncol=2, fontsize=7.5, frameon=False)
+        _finish_plane(ax, ds, x, y, handles, plt)
         data.update(x=ds[x].values, y=ds[y].values, value=v, vmax=vmax)
         where = f"a {ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
         clip = f" The colour scale is clipped at the 98th percentile ({vmax:.3g} N)."
@@ -469,10 +470,7 @@ def certified_figure(ds, key: str = "certified_map") -> ReportFigure:
         handles = [plt.Rectangle((0, 0), 1, 1, color=c, label=n)
                    for c, n in zip(colors, names, strict=True)]
         data = _boundary_overlays(ax, ds, x, y, handles, plt)
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
-                  fontsize=7.5, frameon=False)
+        _finish_plane(ax, ds, x, y, handles, plt, modes=False)
         data["classes"] = grid
     else:
         (x,) = dims

@@ -261,3 +261,9 @@ def test_exact_discretisation_matches_scipy_expm(x64):
             ref = expm(np.asarray(M) * dt) - np.eye(9)
             ours = np.array([[float(v) for v in row] for row in _zoh_rows(M, dt)])
             assert_allclose(ours, ref[:4], atol=1e-14 * (1 + np.abs(ref).max()))
+
+
+def test_absurd_step_counts_are_refused():
+    with pytest.raises(InputError, match="raise dt") as exc:
+        simulate(CoupledParams.create(), duration=0.1, dt=1e-12)
+    assert exc.value.field == "simulate.dt"

@@ -22,12 +22,44 @@ _COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "p
                     "report", "reproduce"]
 
 
+def _usage_line(exc: click.UsageError) -> str:
+    """One line ``error: FIELD: MESSAGE`` for a click usage error (bad option value, missing
+    or unknown option, unknown command, extra argument)."""
+    param = getattr(exc, "param", None)
+    path = exc.ctx.command_path if exc.ctx is not None else "hrcmap"
+    if isinstance(exc, click.NoSuchOption):
+        field, message = exc.option_name, exc.format_message().rstrip(".")
+    elif isinstance(exc, click.BadParameter) and param is not None:
+        field = (param.opts[0] if isinstance(param, click.Option) and param.opts
+                 else param.human_readable_name)
+        message = ("is required" if isinstance(exc, click.MissingParameter)
+                   else exc.message.rstrip("."))
+    else:
+        message = exc.format_message().rstrip(".")
+        field = "COMMAND" if message.startswith("No such command") else path.split()[-1]
+    return f"error: {field}: {message}; see `{path} --help`"
+
+
 class _Group(click.Group):
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except click.UsageError as exc:
+            if isinstance(exc, getattr(click.exceptions, "NoArgsIsHelpError", ())):
+                raise
+            click.echo(_usage_line(exc), err=True)
+            ctx.exit(2)
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except InputError as exc:
             click.echo(f"error: {exc.field}: {exc.message}", err=True)
+            ctx.exit(2)
+        except click.UsageError as exc:
+            if isinstance(exc, getattr(click.exceptions, "NoArgsIsHelpError", ())):
+                raise
+            click.echo(_usage_line(exc), err=True)
             ctx.exit(2)
 
 

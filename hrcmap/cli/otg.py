@@ -111,6 +111,8 @@ def simulate_cmd(force, out, f_th_up, f_th_down, eps_r, eps_f, V0, noise, seed, 
         dt, F = read_force_csv(force)
     if not (np.isfinite(noise) and noise >= 0):
         raise InputError("--noise", "must be >= 0")
+    if seed < 0:
+        raise InputError("--seed", f"must be >= 0, got {seed}")
     if noise > 0:
         F = F + noise * np.random.default_rng(seed).standard_normal(F.shape)
     r = otg.simulate(F, dt, prm)

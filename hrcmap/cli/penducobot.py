@@ -31,6 +31,11 @@ def parse_floats(text: str, field: str, n: int | None = None) -> list[float]:
     return vals
 
 
+def _check_theta0(theta0_deg: float) -> None:
+    if not math.isfinite(theta0_deg):
+        raise InputError("--theta0-deg", f"must be a finite angle in degrees, got {theta0_deg}")
+
+
 def _params(g, f_O, f_A):
     from ..sim.penducobot import PenducobotParams, validate_params
 
@@ -62,6 +67,7 @@ def command():
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
     """LQR gain u = -K x at a hanging equilibrium, with the closed-loop eigenvalues."""
+    _check_theta0(theta0_deg)
     from ..sim import penducobot as pb
 
     q = parse_floats(Q, "--Q", 4)
@@ -103,6 +109,7 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
 def simulate_cmd(push, weights, out, frame, g, theta0_deg, duration, dt, amplitude, period,
                  V0, push_torque):
     """Closed loop (OTG + feed-forward + LQR) under a sine push, nonlinear and linear."""
+    _check_theta0(theta0_deg)
     import pandas as pd
 
     from ..sim import otg

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
@@ -24,6 +25,10 @@ def command(run_dir, variable, out):
 
     if not (run_dir / "sweep.zarr").exists():
         raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` first")
+    manifest = run_dir / "manifest.json"
+    if manifest.is_file() and not json.loads(manifest.read_text()).get("complete"):
+        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
+                                    "`hrcmap sweep ... --resume` first")
     ds = open_run(run_dir)
     plot_map(ds, variable, out)
     click.echo(f"wrote {out}")

@@ -12,6 +12,7 @@ line and turns into exit code 2.
 from __future__ import annotations
 
 import json
+import math
 
 import click
 
@@ -52,10 +53,11 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
     check_controller(controller)
     rate = check_rate(rate if rate is not None else (500 if example else 1000))
     for name, val, lo in (("mass-scale", mass_scale, 0.0), ("noise", noise, -1e-300),
-                          ("grip-damping", grip_damping, -1e-300)):
-        if not val == val or val <= lo:  # NaN or out of range
-            raise InputError(name, f"must be {'positive' if lo == 0 else 'non-negative'}, "
-                                   f"got {val}")
+                          ("grip-damping", grip_damping, -1e-300), ("bias", bias, -math.inf)):
+        if not math.isfinite(val) or val <= lo:  # NaN, infinite or out of range
+            raise InputError(name, "must be finite" if lo == -math.inf else
+                             f"must be {'positive' if lo == 0 else 'non-negative'} and finite, "
+                             f"got {val}")
     if example is not None:
         from ..validation._assembly import EXAMPLES, run_assembly
 

@@ -667,6 +667,10 @@ def run_document(run_dir: str | Path) -> Document:
     run_dir = Path(run_dir)
     if not (run_dir / "sweep.zarr").exists():
         raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` first")
+    manifest_path = Path(run_dir) / "manifest.json"
+    if manifest_path.is_file() and not json.loads(manifest_path.read_text()).get("complete"):
+        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
+                                    "`hrcmap sweep ... --resume` first")
     ds = open_run(run_dir).load()
     manifest = {}
     if (run_dir / "manifest.json").is_file():

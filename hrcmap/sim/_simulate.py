@@ -42,6 +42,8 @@ from ._switching import initial_state, reference, supervise, theta_at
 __all__ = ["simulate", "INTEGRATORS", "SIM_VARIABLES", "TRAJECTORY_VARIABLES", "step_count"]
 
 INTEGRATORS = ("auto", "exact", "rk4")
+#: Steps per run beyond which a configuration is refused rather than left to run for days.
+MAX_STEPS = 10**8
 
 SIM_VARIABLES = {
     "force_peak": ("N", "largest |F| over all integration steps (up to the last stored "
@@ -64,7 +66,12 @@ def step_count(duration: float, dt: float) -> int:
         raise InputError("simulate.duration", "must be a positive finite number of seconds")
     if not (math.isfinite(dt) and dt > 0):
         raise InputError("simulate.dt", "must be a positive finite number of seconds")
-    n = round(duration / dt)
+    ratio = duration / dt
+    if ratio > MAX_STEPS:
+        raise InputError("simulate.dt", f"{ratio:.3g} steps of {dt:g} s in {duration:g} s is "
+                                        f"more than {MAX_STEPS:.0e}; raise dt or shorten "
+                                        "duration")
+    n = round(ratio)
     if n < 1 or abs(n * dt - duration) > 1e-9 * max(duration, 1.0):
         raise InputError("simulate.dt", f"duration {duration:g} s is not a whole number of "
                                         f"steps of {dt:g} s; choose dt dividing it")

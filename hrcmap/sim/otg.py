@@ -222,7 +222,14 @@ def sine_force(duration: float = 20.0, dt: float = 1e-3, amplitude: float = 10.0
         raise InputError("force.duration", f"must be > 0, got {duration!r}")
     if not (np.isfinite(period) and period > 0):
         raise InputError("force.period", f"must be > 0, got {period!r}")
+    if not np.isfinite(amplitude):
+        raise InputError("force.amplitude", f"must be finite, got {amplitude!r}")
+    if not np.isfinite(direction_deg):
+        raise InputError("force.direction_deg", f"must be finite, got {direction_deg!r}")
     n = int(round(duration / dt)) + 1
+    if n < 2:
+        raise InputError("force.dt", f"{dt!r} s leaves no step in the duration {duration!r} s; "
+                                     "choose dt <= duration")
     t = np.arange(n) * dt
     mag = amplitude * np.sin(2.0 * np.pi * t / period)
     ang = np.deg2rad(direction_deg)
@@ -543,6 +550,32 @@ SWEEP_OUTPUTS: dict[str, tuple[str, str]] = {
 }
 
 _SWEEP_OPTIONS = {"duration": 20.0, "tail": 2.0, "dt": 1e-3, "seed": 0, "batch_size": 64}
+_MAX_SAMPLES = 10**8  # samples per push; beyond this the force batch does not fit in memory
+
+
+def _whole(value, field: str, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | float) or value != value \
+            or value != round(value) or value < lo:
+        raise InputError(field, f"must be a whole number >= {lo}, got {value!r}")
+    return int(value)
+
+
+def check_sweep_options(options: dict, field: str = "simulate") -> None:
+    """Check the options of :func:`evaluate_sweep` (names, types, sample count) without
+    running anything. **Raises:** InputError naming ``simulate.NAME``."""
+    opt = {**_SWEEP_OPTIONS, **options}
+    for k in ("duration", "tail", "dt"):
+        v = opt[k]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v) \
+                or v < 0 or (v == 0 and k != "tail"):
+            sign = "non-negative" if k == "tail" else "positive"
+            raise InputError(f"{field}.{k}", f"must be a {sign} finite number, got {v!r}")
+    _whole(opt["seed"], f"{field}.seed", 0)
+    _whole(opt["batch_size"], f"{field}.batch_size", 1)
+    n = (opt["duration"] + opt["tail"]) / opt["dt"]
+    if n > _MAX_SAMPLES:
+        raise InputError(f"{field}.dt", f"(duration + tail) / dt = {n:.3g} samples is more than "
+                                        f"{_MAX_SAMPLES:.0e}; choose a larger dt or a shorter run")
 
 
 def evaluate_sweep(params: dict, options: dict) -> dict:

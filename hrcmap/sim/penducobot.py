@@ -521,6 +521,8 @@ def lqr(Q=PAPER_WEIGHTS[1][0], R: float = PAPER_WEIGHTS[1][1], frame: str = "sta
     q, r = _check_weights(Q, R)
     p = validate_params(p)
     pf = PenducobotParams(*(float(v) for v in p))
+    if not math.isfinite(theta0):
+        raise InputError("theta0", f"the design angle must be finite, got {theta0!r}")
     A, B = linearize(theta0, pf, frame)
     ctr = controllability(A, B)
     Qm = np.diag(q)
@@ -821,6 +823,31 @@ SWEEP_OUTPUTS: dict[str, tuple[str, str]] = {
 
 _SWEEP_OPTIONS = {"duration": 20.0, "dt": 1e-3, "plant": "nonlinear", "push_torque": False,
                   "batch_size": 64, "m": 10.0, "mu": 2.0, "l": 4.0, "L": 5.0, "h": 0.5}
+
+
+def check_sweep_options(options: dict, field: str = "simulate") -> None:
+    """Check the options of :func:`evaluate_sweep` (types and choices) without running
+    anything. **Raises:** InputError naming ``simulate.NAME``."""
+    opt = {**_SWEEP_OPTIONS, **options}
+    if not isinstance(opt["plant"], str) or opt["plant"] not in ("nonlinear", "linear"):
+        raise InputError(f"{field}.plant", f"unknown plant {opt['plant']!r}; choose "
+                                           "nonlinear or linear"
+                                           f"{suggest(str(opt['plant']), ['nonlinear', 'linear'])}")
+    if not isinstance(opt["push_torque"], bool):
+        raise InputError(f"{field}.push_torque", f"must be true or false, got "
+                                                 f"{opt['push_torque']!r}")
+    b = opt["batch_size"]
+    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+        raise InputError(f"{field}.batch_size", f"must be a whole number >= 1, got {b!r}")
+    if opt["duration"] / opt["dt"] > _MAX_SAMPLES:
+        raise InputError(f"{field}.dt", f"duration / dt = {opt['duration'] / opt['dt']:.3g} "
+                                        f"steps is more than {_MAX_SAMPLES:.0e}; choose a "
+                                        "larger dt or a shorter run")
+    if opt["dt"] > opt["duration"]:
+        raise InputError(f"{field}.dt", "must not exceed the duration")
+
+
+_MAX_SAMPLES = 10**8  # RK4 steps per push; beyond this the batch does not fit in memory
 
 
 def evaluate_sweep(params: dict, options: dict) -> dict:

@@ -126,11 +126,18 @@ def _axis(name: str, spec: Any) -> np.ndarray:
     log = spec.get("log", False)
     if not isinstance(log, bool):
         raise InputError(f"{field}.log", "must be true or false")
-    if log:
-        if start <= 0 or stop <= 0:
-            raise InputError(f"{field}.start", "log = true needs start > 0 and stop > 0")
-        return np.geomspace(start, stop, num)
-    return np.linspace(start, stop, num)
+    if log and (start <= 0 or stop <= 0):
+        raise InputError(f"{field}.start", "log = true needs start > 0 and stop > 0")
+    try:
+        with np.errstate(all="ignore"):
+            grid = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
+    except (MemoryError, ValueError):
+        raise InputError(f"{field}.num", f"{num} points do not fit in memory; choose a "
+                                         "smaller num") from None
+    if not np.all(np.isfinite(grid)):
+        raise InputError(field, "start and stop are too far apart: the grid overflows "
+                                "float64; choose a smaller range")
+    return grid
 
 
 def parse_config(raw: dict[str, Any]) -> SweepConfig:
@@ -152,8 +159,8 @@ def parse_config(raw: dict[str, Any]) -> SweepConfig:
     model = dict(raw.get("model", {}))
     kind = model.pop("kind", "coupled")
     kinds = _kinds()
-    if kind not in kinds:
-        raise InputError("model.kind", f"unknown kind '{kind}'" + suggest(kind, kinds)
+    if not isinstance(kind, str) or kind not in kinds:
+        raise InputError("model.kind", f"unknown kind '{kind}'" + suggest(str(kind), kinds)
                          + f"; choose one of {', '.join(kinds)}")
     kspec = kinds[kind]
     environment = model.pop("environment", "none")
@@ -182,9 +189,20 @@ def parse_config(raw: dict[str, Any]) -> SweepConfig:
     sim = raw.get("simulate")
     if sim is not None:
         sim = (_simulate_table(sim, kind) if kspec.options is None
-               else kspec.check_options(sim))
+               else _module_options(kspec.check_options(sim), kind))
     return SweepConfig(kind=kind, environment=str(environment), fixed=fixed, axes=axes,
                        simulate=sim, raw=raw)
+
+
+def _module_options(sim: dict[str, Any], kind: str) -> dict[str, Any]:
+    """Check a module kind's [simulate] options as fully as its evaluator will (types,
+    choices, step counts), so that a bad option fails before anything is written."""
+    import importlib
+
+    check = getattr(importlib.import_module(f"hrcmap.sim.{kind}"), "check_sweep_options", None)
+    if check is not None:
+        check(sim)
+    return sim
 
 
 def _simulate_table(sim: Any, kind: str) -> dict[str, Any]:
@@ -199,11 +217,12 @@ def _simulate_table(sim: Any, kind: str) -> dict[str, Any]:
     out["duration"] = _num(out["duration"], "simulate.duration")
     out["dt"] = _num(out["dt"], "simulate.dt")
     n = step_count(out["duration"], out["dt"])
-    if kind == "coupled" and out["scenario"] not in SCENARIOS:
+    if kind == "coupled" and (not isinstance(out["scenario"], str)
+                              or out["scenario"] not in SCENARIOS):
         raise InputError("simulate.scenario", f"unknown scenario '{out['scenario']}'"
                          + suggest(str(out["scenario"]), SCENARIOS)
                          + f"; choose one of {', '.join(SCENARIOS)}")
-    if out["integrator"] not in INTEGRATORS:
+    if not isinstance(out["integrator"], str) or out["integrator"] not in INTEGRATORS:
         raise InputError("simulate.integrator", f"unknown integrator '{out['integrator']}'; "
                          f"choose one of {', '.join(INTEGRATORS)}")
     dec = out["decimate"]

@@ -132,6 +132,10 @@ def load_run(run_dir) -> tuple:
     store = Path(run_dir) / "sweep.zarr"
     if not store.exists():
         raise InputError("RUN_DIR", f"no sweep store at {store}; run `hrcmap sweep` first")
+    manifest_path = Path(run_dir) / "manifest.json"
+    if manifest_path.is_file() and not json.loads(manifest_path.read_text()).get("complete"):
+        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
+                                    "`hrcmap sweep ... --resume` first")
     ds = xr.open_zarr(store, consolidated=False)
     cfg = tomllib.loads(ds.attrs.get("config_toml", "")) if ds.attrs.get("config_toml") else {}
     model = cfg.get("model", {})

@@ -28,9 +28,9 @@ def _load_toml(path: Path) -> dict:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), f"not valid TOML: {exc}") from None
+        raise InputError("SOURCE", f"{path} is not valid TOML: {exc}") from None
     except OSError as exc:
-        raise InputError(str(path), f"cannot read: {exc.strerror}") from None
+        raise InputError("SOURCE", f"cannot read {path}: {exc.strerror}") from None
 
 
 def _write_atomic(out: Path, records: list) -> Path:

@@ -180,6 +180,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
                                        f"{', '.join(EXECUTORS)}")
     if chunk_points is not None and chunk_points < 1:
         raise InputError("--chunk-points", "must be at least 1")
+    if max_chunks is not None and max_chunks < 1:
+        raise InputError("--max-chunks", "must be at least 1")
     out = Path(out)
     manifest = check_out_dir(out, resume, cfg)
     if manifest is not None and manifest.get("initialized"):

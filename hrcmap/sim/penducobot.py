@@ -797,12 +797,9 @@ SWEEP_PARAMETERS: dict[str, tuple[float, float, float, str]] = {
     "dphi0_deg": (0.0, -180.0, 180.0, "initial offset of phi from hanging [deg]"),
     "f_O": (0.8, 0.0, math.inf, "viscous friction at O [N m s/rad]"),
     "f_A": (0.8, 0.0, math.inf, "viscous friction at A [N m s/rad]"),
-    "amplitude": (10.0, 0.0, math.inf, "amplitude of the sine push [N] (hrcmap default)"),
-    "period": (10.0, 0.0, math.inf, "period of the sine push [s] (hrcmap default)"),
-    "f_th": (4.475, 0.0, math.inf, "OTG rise threshold [N] (J14)"),
-    "hysteresis": (0.0, 0.0, math.inf, "OTG hysteresis width [N]"),
-    "eps_r": (0.6, 0.0, math.inf, "OTG rise duration [s] (J14)"),
-    "eps_f": (0.3, 0.0, math.inf, "OTG fall duration [s] (J14)"),
+    # The push and the trajectory generator's settings are the OTG sweep's own entries.
+    **{k: _otg.SWEEP_PARAMETERS[k] for k in ("amplitude", "period", "f_th", "hysteresis",
+                                              "eps_r", "eps_f")},
     "V0": (0.2, 0.0, math.inf, "OTG cruise speed of the joint [rad/s] (hrcmap default)"),
 }
 
@@ -836,9 +833,7 @@ def check_sweep_options(options: dict, field: str = "simulate") -> None:
     if not isinstance(opt["push_torque"], bool):
         raise InputError(f"{field}.push_torque", f"must be true or false, got "
                                                  f"{opt['push_torque']!r}")
-    b = opt["batch_size"]
-    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
-        raise InputError(f"{field}.batch_size", f"must be a whole number >= 1, got {b!r}")
+    _otg._whole(opt["batch_size"], f"{field}.batch_size", 1)
     if opt["duration"] / opt["dt"] > _MAX_SAMPLES:
         raise InputError(f"{field}.dt", f"duration / dt = {opt['duration'] / opt['dt']:.3g} "
                                         f"steps is more than {_MAX_SAMPLES:.0e}; choose a "

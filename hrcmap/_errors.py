@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import difflib
 
-__all__ = ["InputError", "suggest"]
+__all__ = ["InputError", "RunError", "suggest"]
 
 
 class InputError(ValueError):
@@ -14,6 +14,21 @@ class InputError(ValueError):
 
     - `field`: the configuration key or argument at fault (e.g. ``"model.K_Hd"``).
     - `message`: what is wrong and what to do about it.
+    """
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}")
+
+
+class RunError(Exception):
+    """A run that could not be completed as asked (not bad input): one line, exit code 1.
+
+    **Arguments:**
+
+    - `field`: what is at fault (e.g. ``"--executor"``).
+    - `message`: what happened and what to do.
     """
 
     def __init__(self, field: str, message: str):

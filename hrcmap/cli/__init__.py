@@ -3,7 +3,9 @@
 click was chosen for the CLI (composable groups, usage errors already exit with 2, and
 ``CliRunner`` for in-process tests); tqdm for progress bars (no dependencies, degrades to
 plain lines when stderr is not a terminal). Every :class:`hrcmap.InputError` raised below
-becomes one line on stderr and exit code 2, with no traceback.
+becomes one line on stderr and exit code 2, with no traceback; so does an operating-system
+error with a path (a full or read-only filesystem). A run that could not be completed
+(:class:`hrcmap.sweeps.RunError`) is one line and exit code 1.
 """
 
 from __future__ import annotations
@@ -13,13 +15,13 @@ import sys
 
 import click
 
-from .._errors import InputError
+from .._errors import InputError, RunError
 
 __all__ = ["cli", "main"]
 
 #: Sub-command modules; each defines a click object named ``command``.
 _COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg",
-                    "report", "reproduce"]
+                    "report", "reproduce", "check"]
 
 
 def _usage_line(exc: click.UsageError) -> str:
@@ -55,6 +57,16 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except InputError as exc:
             click.echo(f"error: {exc.field}: {exc.message}", err=True)
+            ctx.exit(2)
+        except RunError as exc:
+            click.echo(f"error: {exc.field}: {exc.message}", err=True)
+            ctx.exit(1)
+        except OSError as exc:
+            # A full or read-only disk, a vanished folder: the path and the cause, one line.
+            if exc.errno is None:
+                raise
+            where = exc.filename if exc.filename is not None else "I/O"
+            click.echo(f"error: {where}: {exc.strerror or exc}", err=True)
             ctx.exit(2)
         except click.UsageError as exc:
             if isinstance(exc, getattr(click.exceptions, "NoArgsIsHelpError", ())):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -21,14 +20,15 @@ def command(run_dir, variable, out):
     """Plot VARIABLE of RUN_DIR with the exact stability boundary, the paper-criterion
     boundary and the mode regions overlaid."""
     from ..reports import plot_map
-    from ..sweeps import open_run
+    from ..sweeps import Run
+    from ..sweeps._runs import check_out_path, run_lock
 
-    if not (run_dir / "sweep.zarr").exists():
-        raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` first")
-    manifest = run_dir / "manifest.json"
-    if manifest.is_file() and not json.loads(manifest.read_text()).get("complete"):
-        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
-                                    "`hrcmap sweep ... --resume` first")
-    ds = open_run(run_dir)
-    plot_map(ds, variable, out)
+    check_out_path(out.parent, field="--out")
+    if out.is_dir():
+        raise InputError("--out", f"{out} is a folder; give an image file name")
+    if not run_dir.is_dir():
+        raise InputError("RUN_DIR", f"{run_dir} is not a folder holding an hrcmap run")
+    with run_lock(run_dir, exclusive=False, create=False):
+        ds = Run.open(run_dir).dataset()
+        plot_map(ds, variable, out)
     click.echo(f"wrote {out}")

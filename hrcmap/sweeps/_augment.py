@@ -6,67 +6,92 @@ each chunk is written to its own region, as in the sweep itself.
 
 from __future__ import annotations
 
-import json
-import tomllib
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
-import dask.array as da
 import numpy as np
 import xarray as xr
 
 from .._errors import InputError
-from ._config import parse_config
-from ._kinds import point_values
-from ._run import MANIFEST, ChunkPlan, _chunk_inputs
-from ._zarr import _FILL, STORE, open_store
+from ._kinds import KINDS
+from ._runs import (
+    MARKERS,
+    STORE,
+    Run,
+    chunk_record,
+    run_lock,
+    write_manifest,
+    write_marker,
+)
+from ._zarr import add_variables, open_store
 
 __all__ = ["augment_run", "certify_run"]
 
 
-def augment_run(run_dir: str | Path, compute: Callable[[dict, object], dict[str, np.ndarray]],
-                variables: dict[str, tuple[str, str, str]], progress: bool = True) -> xr.Dataset:
+def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np.ndarray]],
+                variables: dict[str, tuple[str, str, str]], progress: bool = True,
+                kinds: tuple[str, ...] = ("coupled",), desc: str = "augment") -> xr.Dataset:
     """Compute `variables` for every point of a complete run and add them to its store.
+
+    Every root attribute and every existing variable stays byte-identical. The run's
+    manifest lists the variables as ``augmenting`` until the last chunk is written, so a
+    kill part-way leaves a readable run (readers do not see the partial variables) and
+    the same call redoes them to the same result.
 
     **Arguments:**
 
     - `run_dir`: a run directory written by :func:`hrcmap.sweeps.run_sweep`.
-    - `compute`: ``compute(values, cfg) -> {name: flat array}``, with `values` every
-      parameter's flat per-point array and `cfg` the run's :class:`SweepConfig`.
+    - `compute`: ``compute(values, run) -> {name: flat array}``, with `values` every
+      parameter's flat per-point array (:meth:`Run.point_values`) and `run` the opened
+      :class:`~hrcmap.sweeps._runs.Run` (its ``cfg``, ``environment``).
     - `variables`: name -> (dtype, unit, description) of what `compute` returns.
     - `progress`: show a progress bar over the run's chunks.
+    - `kinds`: the model kinds `compute` supports; another kind exits 2 naming them.
+    - `desc`: the progress bar's label.
 
     **Returns:** the run's dataset, reopened.
     """
     from tqdm.auto import tqdm
 
     run_dir = Path(run_dir)
-    man_path = run_dir / MANIFEST
-    if not man_path.is_file() or not (run_dir / STORE).exists():
-        raise InputError("RUN_DIR", f"{run_dir} holds no hrcmap run")
-    manifest = json.loads(man_path.read_text())
-    if not manifest.get("complete"):
-        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
-                                    "`hrcmap sweep ... --resume` first")
-    ds = open_store(run_dir)
-    cfg = parse_config(tomllib.loads(ds.attrs["config_toml"]))
-    if cfg.kind != "coupled":
-        raise InputError("RUN_DIR", f"certificates apply to the coupled model, not '{cfg.kind}'")
-    plan = ChunkPlan(cfg.shape, tuple(manifest["chunks"]))
-    template = xr.Dataset(
-        {name: (cfg.dims, da.full(cfg.shape, _FILL[dt], dtype=dt, chunks=plan.chunks),
-                {"units": unit, "description": doc})
-         for name, (dt, unit, doc) in variables.items()})
-    template.to_zarr(run_dir / STORE, mode="a", compute=False, consolidated=False,
-                     encoding={n: {"chunks": plan.chunks} for n in variables})
-    for cid in tqdm(range(plan.count), unit="chunk", disable=not progress, desc="certify"):
-        region, block, swept = _chunk_inputs(cfg, plan, cid)
-        values, _ = point_values(cfg, swept)
-        out = compute(values, cfg)
-        part = xr.Dataset({k: (cfg.dims, np.asarray(out[k]).reshape(block)) for k in variables})
-        part.to_zarr(run_dir / STORE, region=dict(zip(cfg.dims, region, strict=True)),
-                     consolidated=False)
+    run = Run.open(run_dir, verify=False)  # refuse what is not a run before the lock file
+    if run.kind not in kinds:
+        raise InputError("RUN_DIR", f"this command supports runs of kind "
+                                    f"{', '.join(kinds)}; {run_dir} is a '{run.kind}' run")
+    clash = [v for v in variables if v in KINDS[run.kind].variables(run.cfg)]
+    if clash:
+        raise InputError("variables", f"{clash[0]} is a variable of the sweep itself")
+    with run_lock(run_dir):
+        run = Run.open(run_dir)
+        manifest = run.manifest
+        manifest["augmenting"] = sorted(set(manifest.get("augmenting", [])) | set(variables))
+        manifest["augmented"] = [v for v in manifest.get("augmented", []) if v not in variables]
+        write_manifest(run_dir, manifest)
+        for name in variables:  # a previous, possibly partial, pass
+            shutil.rmtree(run_dir / STORE / name, ignore_errors=True)
+        add_variables(run_dir, run.cfg.dims, run.cfg.shape, run.chunks, variables, run.attrs)
+        for cid in tqdm(range(run.n_chunks), unit="chunk", disable=not progress, desc=desc):
+            region, block, swept = run.chunk_inputs(cid)
+            out = compute(run.point_values(swept), run)
+            part = xr.Dataset({k: (run.cfg.dims, np.asarray(out[k]).reshape(block))
+                               for k in variables})
+            part.to_zarr(run_dir / STORE, region=dict(zip(run.cfg.dims, region, strict=True)),
+                         consolidated=False)
+            marker = run_dir / MARKERS / f"{cid}.done"
+            record = _marker_record(marker)
+            record.update(chunk_record(run_dir, variables, cid, run.grid))
+            write_marker(run_dir, cid, record)
+        manifest["augmenting"] = sorted(set(manifest["augmenting"]) - set(variables))
+        manifest["augmented"] = manifest["augmented"] + list(variables)
+        write_manifest(run_dir, manifest)
     return open_store(run_dir)
+
+
+def _marker_record(path: Path) -> dict:
+    import json
+
+    return dict(json.loads(path.read_text())["variables"])
 
 
 def certify_run(run_dir: str | Path, periods=None, law: str = "acceleration",
@@ -96,7 +121,7 @@ def certify_run(run_dir: str | Path, periods=None, law: str = "acceleration",
             "float64", "s", f"largest candidate sample period with a verified ZOH certificate "
                             f"({law} law; candidates {', '.join(f'{h:g}' for h in periods)})")
 
-    def compute(values, cfg):
-        return certify_points(values, environment=cfg.environment, periods=periods, law=law)
+    def compute(values, run):
+        return certify_points(values, environment=run.environment, periods=periods, law=law)
 
-    return augment_run(run_dir, compute, variables, progress=progress)
+    return augment_run(run_dir, compute, variables, progress=progress, desc="certify")

@@ -28,7 +28,7 @@ from ..sim._params import (
 from ..sim._scenarios import SCENARIOS
 from ..sim._simulate import SIM_VARIABLES, simulate
 
-__all__ = ["KindSpec", "KINDS"]
+__all__ = ["KindSpec", "KINDS", "point_values", "effective_environment"]
 
 _BOOL = {"stable", "criterion_stable", "eq_exists", "diverged"}
 _INT = {"mode": "int8", "boundary": "int8", "switches": "int32"}
@@ -97,11 +97,22 @@ def point_values(cfg, swept: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarra
             values.items()}, scen
 
 
-def _coupled_evaluate(swept: dict[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
-    values, scen = point_values(cfg, swept)
+def effective_environment(cfg) -> str:
+    """The environment a run's points are evaluated in: [model] environment, or the
+    scenario's own where [model] leaves it at "none" (one rule for sweep, certify, validate).
+    """
     env = cfg.environment
+    if cfg.kind != "coupled":
+        return env
+    scen = SCENARIOS[cfg.simulate["scenario"]] if cfg.simulate else None
     if scen is not None and scen.environment is not None and env == "none":
         env = scen.environment
+    return env
+
+
+def _coupled_evaluate(swept: dict[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
+    values, scen = point_values(cfg, swept)
+    env = effective_environment(cfg)
     p = CoupledParams(**{k: values[k] for k in MODEL_FIELDS})
     out = analyze(p, environment=env)
     if {"K_nor", "theta_mod"} & (set(cfg.axes) | set(cfg.fixed)):

@@ -3,7 +3,8 @@
 Data flow: config -> chunk plan -> (per chunk) grid points -> kind evaluator -> region
 write + marker. Each chunk is an independent task :func:`run_chunk`; the local executor
 runs them in order in this process, the Dask executor submits them to a cluster whose
-workers share the run directory.
+workers share the run directory. The run format itself (markers, manifest, lock) is
+owned by :mod:`._runs`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import dataclasses
 import json
 import math
 import platform
-import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -21,11 +22,27 @@ import numpy as np
 from .._errors import InputError
 from ._config import SweepConfig, parse_config
 from ._kinds import KINDS
-from ._zarr import STORE, create_store, done_chunks, mark_done, open_store, write_chunk
+from ._runs import (
+    MANIFEST,
+    MARKERS,
+    STORE,
+    RunError,
+    check_out_path,
+    chunk_record,
+    counts_as_empty,
+    done_chunks,
+    read_manifest,
+    read_root_attrs,
+    remove_store,
+    run_lock,
+    verify_chunks,
+    write_manifest,
+    write_marker,
+)
+from ._zarr import create_store, open_store, write_chunk
 
 __all__ = ["ChunkPlan", "plan_chunks", "run_sweep", "run_chunk", "check_out_dir", "EXECUTORS"]
 
-MANIFEST = "manifest.json"
 EXECUTORS = ("local", "dask")
 
 
@@ -83,24 +100,30 @@ def _versions() -> dict[str, str]:
             "numpy": np.__version__, "xarray": xarray.__version__, "zarr": zarr.__version__}
 
 
-def check_out_dir(out: Path, resume: bool, cfg: SweepConfig) -> dict | None:
-    """Refuse an output folder that holds something else; return the manifest on resume."""
-    manifest_path = out / MANIFEST
+def check_out_dir(out: Path, resume: bool, cfg: SweepConfig) -> bool:
+    """Refuse an output folder that cannot take this run (nothing is written).
+
+    **Returns:** True if the run starts afresh, False if an existing run is resumed.
+    """
+    check_out_path(out)
     if resume:
-        if not manifest_path.is_file():
+        if not out.is_dir() or counts_as_empty(out):
             raise InputError("--resume", f"{out} holds no hrcmap run to resume; drop --resume "
                                          "to start one")
-        manifest = json.loads(manifest_path.read_text())
+        try:  # refuse another config before anything (even the lock file) is touched
+            manifest = read_manifest(out)
+        except InputError:
+            return False  # damaged: repaired under the lock if the store matches
         if manifest.get("config_hash") != cfg.hash:
             raise InputError("--resume", f"the config differs from the one {out} was started "
                                          "with; resume with the same config and --set values, "
                                          "or choose a new --out")
-        return manifest
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        what = "holds an hrcmap run" if manifest_path.is_file() else "is not empty"
+        return False
+    if not counts_as_empty(out):
+        what = "holds an hrcmap run" if (out / MANIFEST).is_file() else "is not empty"
         raise InputError("--out", f"{out} {what}; pass --resume to continue a run, or choose "
                                   "a new folder")
-    return None
+    return True
 
 
 def _chunk_inputs(cfg: SweepConfig, plan: ChunkPlan, chunk_id: int):
@@ -111,9 +134,21 @@ def _chunk_inputs(cfg: SweepConfig, plan: ChunkPlan, chunk_id: int):
     return region, block, {d: m.ravel() for d, m in zip(cfg.dims, mesh, strict=True)}
 
 
+_PARSED: dict[str, SweepConfig] = {}
+
+
+def _parsed(raw_config: dict) -> SweepConfig:
+    """parse_config once per process and config (a task re-validates, but not per chunk)."""
+    key = json.dumps(raw_config, sort_keys=True, default=float)
+    cfg = _PARSED.get(key)
+    if cfg is None:
+        cfg = _PARSED[key] = parse_config(raw_config)
+    return cfg
+
+
 def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
               chunk_id: int) -> int:
-    """Compute one chunk and write it (an independent task; returns its point count).
+    """Compute one chunk, write it, then record its checksums in its marker.
 
     Blocks smaller than a full chunk (at the grid's edges) are padded to the full size
     so that every chunk reuses one compiled kernel, then trimmed.
@@ -123,7 +158,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
     - `run_dir`: the run directory, whose store was created by :func:`run_sweep` (shared
       by every worker).
     - `raw_config`: the raw config document (:attr:`SweepConfig.raw`, overrides applied);
-      re-validated here so that a task is self-contained.
+      validated (once per process) so that a task is self-contained.
     - `chunks`: the chunk shape of the run (:attr:`ChunkPlan.chunks`), one entry per
       grid dimension.
     - `chunk_id`: index of the chunk, in C order over the chunk grid
@@ -132,7 +167,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
     **Returns:** the number of grid points written (the chunk's unpadded size).
     """
     run_dir = Path(run_dir)
-    cfg = parse_config(raw_config)
+    cfg = _parsed(raw_config)
     plan = ChunkPlan(cfg.shape, tuple(chunks))
     region, block, swept = _chunk_inputs(cfg, plan, chunk_id)
     n = int(np.prod(block))
@@ -142,7 +177,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
     out = KINDS[cfg.kind].evaluate(swept, cfg)
     values = {k: np.asarray(v)[:n].reshape(block) for k, v in out.items()}
     write_chunk(run_dir, cfg.dims, region, values)
-    mark_done(run_dir, chunk_id)
+    write_marker(run_dir, chunk_id, chunk_record(run_dir, values, chunk_id, plan.grid))
     return n
 
 
@@ -152,9 +187,108 @@ def _init_store(out: Path, cfg: SweepConfig, plan: ChunkPlan) -> None:
     variables = KINDS[cfg.kind].variables(cfg)
     attrs = {"config_toml": cfg.toml, "config_hash": cfg.hash, "hrcmap_version": __version__,
              "kind": cfg.kind, "environment": cfg.environment}
-    if (out / STORE).exists():
-        shutil.rmtree(out / STORE)
+    remove_store(out)
     create_store(out, cfg.dims, cfg.axes, plan.chunks, variables, attrs)
+    (out / MARKERS).mkdir(exist_ok=True)
+
+
+def _store_intact(out: Path, cfg: SweepConfig, plan: ChunkPlan) -> bool:
+    """The store's metadata opens and holds every variable with the run's shape."""
+    try:
+        attrs = read_root_attrs(out)
+        ds = open_store(out)
+    except Exception:  # any damage to the metadata: the store is rebuilt
+        return False
+    want = KINDS[cfg.kind].variables(cfg)
+    return attrs.get("config_hash") == cfg.hash and all(
+        v in ds and ds[v].shape == cfg.shape for v in want)
+
+
+def _rebuild_manifest(out: Path, cfg: SweepConfig) -> dict | None:
+    """A manifest from the store's own metadata, when manifest.json was lost or damaged."""
+    try:
+        attrs = read_root_attrs(out)
+        ds = open_store(out)
+        chunks = tuple(ds[next(iter(KINDS[cfg.kind].variables(cfg)))].encoding["chunks"])
+    except Exception:
+        return None
+    if attrs.get("config_hash") != cfg.hash:
+        return None
+    plan = ChunkPlan(cfg.shape, chunks)
+    return {"config_hash": cfg.hash, "kind": cfg.kind, "dims": list(cfg.dims),
+            "shape": list(cfg.shape), "chunks": list(plan.chunks), "n_chunks": plan.count,
+            "initialized": True, "versions": _versions()}
+
+
+def _warn(msg: str) -> None:
+    print(f"resume: {msg}", file=sys.stderr)
+
+
+def _prepare(out: Path, cfg: SweepConfig, fresh: bool, chunk_points: int | None):
+    """Under the lock: create the run, or bring a resumed one to a verified state."""
+    if fresh:
+        if not counts_as_empty(out):  # another process started here since the check
+            raise InputError("--out", f"{out} is not empty any more; choose a new folder")
+        manifest = None
+    else:
+        try:
+            manifest = read_manifest(out)
+        except InputError:
+            manifest = _rebuild_manifest(out, cfg)
+            if manifest is None:
+                raise InputError("--resume", f"{out / MANIFEST} is missing or damaged and the "
+                                             "store does not match this config; start the run "
+                                             "in a new folder") from None
+            _warn(f"{MANIFEST} was damaged; rebuilt it from the store")
+        if manifest.get("config_hash") != cfg.hash:
+            raise InputError("--resume", f"the config differs from the one {out} was started "
+                                         "with; resume with the same config and --set values, "
+                                         "or choose a new --out")
+    if manifest is not None and manifest.get("initialized"):
+        plan = ChunkPlan(cfg.shape, tuple(manifest["chunks"]))
+        if not _store_intact(out, cfg, plan):
+            _warn(f"{STORE} was missing or damaged; recreating it and recomputing every chunk")
+            _init_store(out, cfg, plan)
+            manifest.pop("augmented", None)
+            manifest.pop("augmenting", None)
+        _repair_markers(out, cfg, plan, manifest)
+        return manifest, plan
+    target = chunk_points or KINDS[cfg.kind].chunk_points(cfg)
+    plan = plan_chunks(cfg.shape, target)
+    manifest = {"config_hash": cfg.hash, "kind": cfg.kind, "dims": list(cfg.dims),
+                "shape": list(cfg.shape), "chunks": list(plan.chunks),
+                "n_chunks": plan.count, "initialized": False, "versions": _versions()}
+    write_manifest(out, manifest)
+    _init_store(out, cfg, plan)
+    manifest["initialized"] = True
+    write_manifest(out, manifest)
+    return manifest, plan
+
+
+def _repair_markers(out: Path, cfg: SweepConfig, plan: ChunkPlan, manifest: dict) -> None:
+    """Drop stray markers and those whose chunk files fail their checksum."""
+    mdir = out / MARKERS
+    mdir.mkdir(exist_ok=True)
+    for p in mdir.iterdir():
+        if p.suffix == ".done" and not (p.stem.isdigit() and int(p.stem) < plan.count):
+            p.unlink()
+            _warn(f"removed a stray marker {p.name}")
+        elif p.name.endswith(".tmp"):
+            p.unlink()
+    names = list(KINDS[cfg.kind].variables(cfg)) + [
+        v for v in manifest.get("augmented", []) if v not in KINDS[cfg.kind].variables(cfg)]
+    bad = verify_chunks(out, names, plan.count, plan.grid)
+    for cid in bad:
+        (mdir / f"{cid}.done").unlink()
+    if bad:
+        _warn(f"{len(bad)} chunk(s) failed verification and are recomputed (e.g. chunk "
+              f"{next(iter(bad))}: {next(iter(bad.values()))})")
+        if manifest.get("augmented"):
+            # Recomputed chunks hold no augmented values: those variables must be redone.
+            _warn(f"variables {', '.join(manifest['augmented'])} must be recomputed "
+                  "(e.g. `hrcmap certify RUN_DIR`) after the run completes")
+            manifest["augmenting"] = sorted(set(manifest.get("augmenting", []))
+                                            | set(manifest.pop("augmented")))
 
 
 def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
@@ -162,6 +296,9 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
               scheduler: str | None = None, progress: bool = True,
               max_chunks: int | None = None):
     """Run (or resume) a sweep into ``out``; returns the dataset (lazily opened).
+
+    Holds the run directory's lock throughout; on resume every finished chunk's files
+    are verified against their marker's checksums first, and what fails is recomputed.
 
     **Arguments:**
 
@@ -171,9 +308,13 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     - `chunk_points`: points per chunk (memory is set by this, not by the grid size);
       default depends on the kind. A resumed run keeps the chunking it started with.
     - `executor`: ``"local"`` or ``"dask"`` (`scheduler`: a ``distributed`` scheduler
-      address; without one a local cluster is started).
+      address, connected to before anything is written; without one a local cluster is
+      started).
     - `progress`: show a progress bar on stderr.
     - `max_chunks`: stop after this many chunks (for tests of interruption).
+
+    Raises :class:`InputError` for bad input (nothing written) and
+    :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten.
     """
     if executor not in EXECUTORS:
         raise InputError("--executor", f"unknown executor '{executor}'; choose one of "
@@ -183,89 +324,117 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     if max_chunks is not None and max_chunks < 1:
         raise InputError("--max-chunks", "must be at least 1")
     out = Path(out)
-    manifest = check_out_dir(out, resume, cfg)
-    if manifest is not None and manifest.get("initialized"):
-        plan = ChunkPlan(cfg.shape, tuple(manifest["chunks"]))
-    else:
-        target = chunk_points or KINDS[cfg.kind].chunk_points(cfg)
-        plan = plan_chunks(cfg.shape, target)
+    fresh = check_out_dir(out, resume, cfg)
+    client, cluster = _connect(executor, scheduler)
+    try:
         out.mkdir(parents=True, exist_ok=True)
-        manifest = {"config_hash": cfg.hash, "kind": cfg.kind, "dims": list(cfg.dims),
-                    "shape": list(cfg.shape), "chunks": list(plan.chunks),
-                    "n_chunks": plan.count, "initialized": False, "versions": _versions()}
-        _write_manifest(out, manifest)
-        _init_store(out, cfg, plan)
-        manifest["initialized"] = True
-        _write_manifest(out, manifest)
-    todo = [i for i in range(plan.count) if i not in done_chunks(out)]
-    if max_chunks is not None:
-        todo = todo[:max_chunks]
-    t0 = time.perf_counter()
-    points = _execute(out, cfg, plan, todo, executor, scheduler, progress)
-    wall = time.perf_counter() - t0
-    done = done_chunks(out)
-    manifest.update({
-        "completed_chunks": len(done), "complete": len(done) == plan.count,
-        "wall_time_s": manifest.get("wall_time_s", 0.0) + wall,
-        "last_session": {"chunks": len(todo), "points": points, "wall_time_s": wall,
-                         "points_per_second": points / wall if wall > 0 else None,
-                         "executor": executor},
-    })
-    total_wall = manifest["wall_time_s"]
-    manifest["points_per_second"] = (cfg.size * len(done) / plan.count / total_wall
-                                     if total_wall > 0 else None)
-    _write_manifest(out, manifest)
+        with run_lock(out):
+            manifest, plan = _prepare(out, cfg, fresh, chunk_points)
+            done = done_chunks(out, plan.count)
+            todo = [i for i in range(plan.count) if i not in done]
+            if max_chunks is not None:
+                todo = todo[:max_chunks]
+            t0 = time.perf_counter()
+            points = _execute(out, cfg, plan, todo, client, progress)
+            wall = time.perf_counter() - t0
+            done = done_chunks(out, plan.count)
+            if client is not None:
+                _check_workers(out, cfg, plan, todo, done)
+            manifest.update({
+                "completed_chunks": len(done), "complete": len(done) == plan.count,
+                "wall_time_s": manifest.get("wall_time_s", 0.0) + wall,
+                "last_session": {"chunks": len(todo), "points": points, "wall_time_s": wall,
+                                 "points_per_second": points / wall if wall > 0 else None,
+                                 "executor": executor},
+            })
+            total_wall = manifest["wall_time_s"]
+            manifest["points_per_second"] = (cfg.size * len(done) / plan.count / total_wall
+                                             if total_wall > 0 else None)
+            write_manifest(out, manifest)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
     return open_store(out)
 
 
-def _write_manifest(out: Path, manifest: dict) -> None:
-    tmp = out / f".{MANIFEST}.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2))
-    tmp.replace(out / MANIFEST)
+def _check_workers(out: Path, cfg: SweepConfig, plan: ChunkPlan, todo, done) -> None:
+    """After the Dask tasks return, every chunk they ran must be here and intact."""
+    missing = [c for c in todo if c not in done]
+    bad = verify_chunks(out, KINDS[cfg.kind].variables(cfg), plan.count, plan.grid,
+                        [c for c in todo if c in done])
+    for cid in bad:
+        (out / MARKERS / f"{cid}.done").unlink()
+    lost = len(missing) + len(bad)
+    if lost:
+        raise RunError("--executor", f"{lost} of {plan.count} chunks are missing or damaged in "
+                                     f"{out} after the Dask tasks returned: the workers must "
+                                     "share the run directory (same path on a shared "
+                                     "filesystem); rerun with --resume")
 
 
-def _execute(out, cfg, plan, todo, executor, scheduler, progress) -> int:
+def _connect(executor: str, scheduler: str | None):
+    """A Dask client (and local cluster), connected before anything is written."""
+    if executor != "dask":
+        if scheduler is not None:
+            raise InputError("--scheduler", "only applies with --executor dask")
+        return None, None
+    try:
+        from distributed import Client, LocalCluster
+        from distributed.comm import parse_address
+        from distributed.comm.registry import backends
+    except ImportError:  # pragma: no cover - depends on the install
+        raise InputError("--executor", "dask needs the 'distributed' package: "
+                                       "pip install 'hrcmap[dask]'") from None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                               dashboard_address=None)
+        return Client(cluster), cluster
+    try:
+        scheme, loc = parse_address(scheduler)
+        ok = scheme in backends and bool(loc)
+    except (ValueError, TypeError):
+        ok = False
+    if not ok:
+        raise InputError("--scheduler", f"'{scheduler}' is not a scheduler address; give "
+                                        "tcp://HOST:PORT (or another scheme distributed "
+                                        f"knows: {', '.join(sorted(backends))})")
+    try:
+        client = Client(scheduler, timeout="10s")
+    except Exception as exc:  # an unreachable or refusing scheduler, whatever the cause
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError("--scheduler", f"cannot connect to {scheduler} ({reason}); start the "
+                                        "scheduler or check the address") from None
+    return client, None
+
+
+def _execute(out, cfg, plan, todo, client, progress) -> int:
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), unit="chunk", disable=not progress, desc="sweep",
                dynamic_ncols=True)
     points = 0
     try:
-        if executor == "local":
+        if client is None:
             for cid in todo:
                 points += run_chunk(out, cfg.raw, plan.chunks, cid)
                 bar.update(1)
                 bar.set_postfix(points=points)
         else:
-            points = _execute_dask(out, cfg, plan, todo, scheduler, bar)
+            points = _execute_dask(out, cfg, plan, todo, client, bar)
     finally:
         bar.close()
     return points
 
 
-def _execute_dask(out, cfg, plan, todo, scheduler, bar) -> int:
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:  # pragma: no cover - depends on the install
-        raise InputError("--executor", "dask needs the 'distributed' package: "
-                                       "pip install 'hrcmap[dask]'") from None
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                               dashboard_address=None)
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
-    points = 0
-    try:
-        futures = [client.submit(run_chunk, str(out.resolve()), cfg.raw, plan.chunks, cid,
-                                 pure=False) for cid in todo]
-        for fut in as_completed(futures):
-            points += fut.result()
-            bar.update(1)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return points
+def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
+    from distributed import as_completed
 
+    points = 0
+    futures = [client.submit(run_chunk, str(out.resolve()), cfg.raw, plan.chunks, cid,
+                             pure=False) for cid in todo]
+    for fut in as_completed(futures):
+        points += fut.result()
+        bar.update(1)
+    return points

@@ -3,26 +3,22 @@
 The store is created once, with every variable's full shape and the chunk layout of the
 run, and without data (a dask-backed template written with ``compute=False``). Each chunk
 of work then writes exactly one Zarr chunk of every variable with
-``to_zarr(region=...)``, and only after that its completion marker
-``RUN_DIR/chunks/<id>.done``. A run killed at any moment therefore leaves finished
-chunks marked and unfinished ones unmarked; a resumed run recomputes only the latter,
-and since chunk writes are aligned to Zarr chunks, independent workers never write the
-same Zarr chunk.
+``to_zarr(region=...)``; the run layer (:mod:`._runs`) then records the chunk files'
+checksums in the chunk's marker. Chunk writes are aligned to Zarr chunks, so independent
+workers never write the same Zarr chunk file.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import dask.array as da
 import numpy as np
 import xarray as xr
 
-__all__ = ["create_store", "write_chunk", "open_store", "done_chunks", "mark_done"]
+__all__ = ["create_store", "write_chunk", "open_store", "add_variables"]
 
 STORE = "sweep.zarr"
-MARKERS = "chunks"
 _FILL = {"bool": False, "int8": -1, "int32": -1, "float64": np.nan}
 
 
@@ -37,7 +33,6 @@ def create_store(run_dir: Path, dims, coords: dict[str, np.ndarray], chunks: tup
     ds = xr.Dataset(data_vars, coords={d: coords[d] for d in dims}, attrs=attrs)
     encoding = {name: {"chunks": chunks} for name in variables}
     ds.to_zarr(run_dir / STORE, mode="w", compute=False, encoding=encoding, consolidated=False)
-    (run_dir / MARKERS).mkdir(exist_ok=True)
 
 
 def write_chunk(run_dir: Path, dims, region: tuple[slice, ...],
@@ -48,18 +43,19 @@ def write_chunk(run_dir: Path, dims, region: tuple[slice, ...],
                consolidated=False)
 
 
-def mark_done(run_dir: Path, chunk_id: int) -> None:
-    """Atomically mark a chunk finished (rename is atomic on POSIX)."""
-    tmp = run_dir / MARKERS / f".{chunk_id}.tmp"
-    tmp.write_text("")
-    os.replace(tmp, run_dir / MARKERS / f"{chunk_id}.done")
+def add_variables(run_dir: Path, dims, shape: tuple[int, ...], chunks: tuple[int, ...],
+                  variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
+    """Create new (empty) variables in an existing store, leaving everything else as it was.
 
-
-def done_chunks(run_dir: Path) -> set[int]:
-    d = run_dir / MARKERS
-    if not d.is_dir():
-        return set()
-    return {int(p.stem) for p in d.glob("*.done")}
+    `attrs` must be the store's current root attributes: xarray rewrites the root group's
+    attributes on every metadata write, so they are passed through unchanged.
+    """
+    tmpl = xr.Dataset(
+        {name: (dims, da.full(shape, _FILL[dt], dtype=dt, chunks=chunks),
+                {"units": unit, "description": doc})
+         for name, (dt, unit, doc) in variables.items()}, attrs=dict(attrs))
+    tmpl.to_zarr(run_dir / STORE, mode="a", compute=False, consolidated=False,
+                 encoding={n: {"chunks": chunks} for n in variables})
 
 
 def open_store(run_dir: Path) -> xr.Dataset:

@@ -1,0 +1,94 @@
+"""Atomic output files that are never written through a symbolic link.
+
+Every output goes first to a temporary file in the target's own folder and is then renamed
+over the target with :func:`os.replace`. The rename replaces whatever entry has the
+target's name (a file, or a symbolic link planted there) and never follows it, so a link
+``RUN/report.html -> elsewhere`` is replaced by a regular file and ``elsewhere`` is left
+alone; a reader never sees a half-written file; an error leaves the old target in place
+and removes the temporary file.
+
+Public API: :func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`atomic_path`
+(for libraries that want a file name: matplotlib ``savefig``, ``PdfPages``, subprocesses).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic"]
+
+
+def _file_mode() -> int:
+    # mkstemp creates files 0600; give outputs the mode open() would (0666 & ~umask).
+    # os.umask can only be read by setting it: done once, at import.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_MODE = _file_mode()
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary file name next to `path`, renamed over `path` when the block succeeds.
+
+    The temporary name keeps `path`'s suffix (matplotlib picks the format from it) and
+    starts with a dot. On an exception inside the block the temporary file is removed and
+    `path` is left as it was.
+
+    **Arguments:**
+
+    - `path`: the final file; its folder must exist. A symbolic link at `path` is
+      replaced, its destination is not touched.
+
+    **Yields:** the temporary path (an existing, empty file the caller overwrites).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}",
+                               dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.chmod(tmp, _MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write `data` to `path` atomically (a temporary file renamed over it, module docstring).
+
+    **Arguments:**
+
+    - `path`: the file to write; its folder must exist; a symbolic link there is replaced.
+    - `data`: the bytes.
+
+    **Returns:** `path` as a :class:`~pathlib.Path`.
+    """
+    path = Path(path)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return path
+
+
+def write_text_atomic(path: str | Path, text: str, encoding: str = "utf-8") -> Path:
+    """Write `text` to `path` atomically (:func:`write_bytes_atomic`).
+
+    **Arguments:**
+
+    - `path`: the file to write; its folder must exist; a symbolic link there is replaced.
+    - `text`: the text.
+    - `encoding`: its encoding (default UTF-8).
+
+    **Returns:** `path` as a :class:`~pathlib.Path`.
+    """
+    return write_bytes_atomic(path, text.encode(encoding))

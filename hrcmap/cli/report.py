@@ -17,7 +17,9 @@ def command(run_dir, formats):
     """Write RUN_DIR/report.html (self-contained) and RUN_DIR/report.pdf: configuration and
     versions, stability map with the exact and paper-criterion boundaries and the mode
     regions, flutter highlighted, equilibrium force, simulated maps, certificates and
-    validation when present, and a table of cross-checks."""
+    validation when present, and a table of cross-checks. Runs of kind otg or penducobot get
+    their configuration, versions and a map of every stored variable. RUN_DIR must be a
+    complete run (manifest.json says complete); each file replaces its target atomically."""
     from ..reports import write_report
 
     for path in write_report(run_dir, formats).values():

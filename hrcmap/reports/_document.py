@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import InputError
+from .._io import atomic_path, write_text_atomic
 from ._figures import (
     ReportFigure,
     certified_figure,
@@ -59,7 +60,7 @@ __all__ = [
     "Table", "Section", "Document", "CheckRow", "RunContext", "FORMATS",
     "write_html", "write_pdf", "pdf_plan", "write_document",
     "load_certificates", "load_validation", "run_document", "write_report",
-    "SECTION_PROVIDERS", "CROSS_CHECKS", "cross_check_table",
+    "SECTION_PROVIDERS", "CROSS_CHECKS", "cross_check_table", "require_complete",
 ]
 
 FORMATS = ("html", "pdf")
@@ -142,7 +143,7 @@ def write_html(doc: Document, path: str | Path) -> Path:
     html = _template().render(title=doc.title, subtitle=doc.subtitle, meta=doc.meta,
                               sections=sections)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html, encoding="utf-8")
+    write_text_atomic(path, html)  # never through a link planted at the target
     return path
 
 
@@ -316,7 +317,8 @@ def write_pdf(doc: Document, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     plan = pdf_plan(doc)
-    with matplotlib.rc_context({"pdf.fonttype": 42}), PdfPages(path) as pdf:
+    with (atomic_path(path) as tmp, matplotlib.rc_context({"pdf.fonttype": 42}),
+          PdfPages(tmp) as pdf):
         info = pdf.infodict()
         info["Title"] = doc.title
         info["Creator"] = "hrcmap"
@@ -655,26 +657,24 @@ def run_document(run_dir: str | Path) -> Document:
     """The report of one sweep run: configuration and versions, stability map (exact and
     paper-criterion boundaries, mode regions, flutter highlighted), spectral abscissa,
     equilibrium force, simulated maps when present, the optional sections of
-    :data:`SECTION_PROVIDERS` and the cross-check table.
+    :data:`SECTION_PROVIDERS` and the cross-check table. A run of another kind of
+    :data:`REPORT_KINDS` (``otg``, ``penducobot``) gets its configuration and versions, a
+    table and maps of its stored variables.
 
-    **Arguments:** `run_dir`: a sweep run (holding ``sweep.zarr``). **Returns:** the
-    :class:`Document` (call its ``close()`` when done with the figures).
+    **Arguments:** `run_dir`: a complete sweep run (:func:`require_complete`). **Returns:**
+    the :class:`Document` (call its ``close()`` when done with the figures).
     """
     from .. import __version__
     from ..analysis import critical_theta
     from ..sweeps import open_run
 
     run_dir = Path(run_dir)
-    if not (run_dir / "sweep.zarr").exists():
-        raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` first")
-    manifest_path = Path(run_dir) / "manifest.json"
-    if manifest_path.is_file() and not json.loads(manifest_path.read_text()).get("complete"):
-        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
-                                    "`hrcmap sweep ... --resume` first")
+    manifest = require_complete(run_dir)
     ds = open_run(run_dir).load()
-    manifest = {}
-    if (run_dir / "manifest.json").is_file():
-        manifest = json.loads((run_dir / "manifest.json").read_text())
+    kind = str(ds.attrs.get("kind", "coupled"))
+    if kind not in REPORT_KINDS:
+        raise InputError("RUN_DIR", f"{run_dir} is a '{kind}' run; `hrcmap report` supports "
+                                    f"the kinds {', '.join(REPORT_KINDS)}")
     ctx = RunContext(run_dir, ds, manifest, load_certificates(run_dir),
                      load_validation(run_dir))
     swept = ctx.swept
@@ -685,7 +685,8 @@ def run_document(run_dir: str | Path) -> Document:
             ("config sha256", str(ds.attrs.get("config_hash", "?"))[:16] + "…")]
     run_rows = [["model kind", str(ds.attrs.get("kind", "coupled"))],
                 ["environment", str(ds.attrs.get("environment", "none"))],
-                ["scenario", str(_scenario_of(ds) or "none (analysis only)")],
+                ["scenario", str(_scenario_of(ds) or "none (analysis only)")
+                 if kind == "coupled" else "—"],
                 ["complete", _num(manifest.get("complete"))],
                 ["wall time (s)", _num(manifest.get("wall_time_s"))],
                 ["points per second", _num(manifest.get("points_per_second"))],
@@ -699,6 +700,10 @@ def run_document(run_dir: str | Path) -> Document:
                 Table("Versions", ["package", "version"],
                       [[k, str(v)] for k, v in versions.items()])],
         preformatted=ds.attrs.get("config_toml", "(no configuration stored)"))]
+    if kind != "coupled":
+        sections += _kind_sections(ds, kind)
+        return Document(f"hrcmap report: {run_dir.name}",
+                        f"The stored variables of one '{kind}' sweep.", meta, sections)
     sections.append(Section("Summary", [("", _summary_text(ds))],
                             tables=[_summary_table(ds)]))
     if swept:
@@ -768,16 +773,97 @@ def _summary_text(ds) -> str:
             f"eigenvalues has crossed into the right half-plane.")
 
 
+#: Model kinds ``hrcmap report`` can describe: the coupled model in full; the others with
+#: their configuration, versions and a map of every stored variable.
+REPORT_KINDS = ("coupled", "otg", "penducobot")
+
+
+def require_complete(run_dir: str | Path) -> dict:
+    """Refuse a run folder that is not a complete sweep run; the one completeness check of
+    ``hrcmap report`` and ``hrcmap validate``.
+
+    **Arguments:** `run_dir`: the run folder (``hrcmap sweep --out``).
+
+    **Returns:** its manifest (``manifest.json``, a dict with ``complete`` true).
+
+    **Raises:** :class:`InputError` (field ``RUN_DIR``) when the folder is missing, when
+    ``manifest.json`` is missing, unreadable, not JSON or not an object, when the run is
+    not complete, or when ``sweep.zarr`` is missing.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputError("RUN_DIR", f"{run_dir} is not a folder; give a run written by "
+                                    "`hrcmap sweep`")
+    path = run_dir / "manifest.json"
+    if not path.is_file():
+        raise InputError("RUN_DIR", f"{run_dir} holds no manifest.json: not a run written "
+                                    "by `hrcmap sweep`")
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
+        raise InputError("RUN_DIR", f"cannot read {path}: {why}") from None
+    if not isinstance(manifest, dict):
+        raise InputError("RUN_DIR", f"{path} is not a run manifest (not a JSON object)")
+    if manifest.get("complete") is not True:
+        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
+                                    "`hrcmap sweep ... --resume` first")
+    if not (run_dir / "sweep.zarr").is_dir():
+        raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` again")
+    return manifest
+
+
+def _kind_sections(ds, kind: str) -> list[Section]:
+    """Maps (one or two swept dimensions) or a table (none) of a non-coupled run's variables."""
+    from ._figures import _params_text
+    from ._maps import map_figure
+
+    p2, dims, held = plane(ds)
+    names = [v for v in ds.data_vars if np.issubdtype(ds[v].dtype, np.number)
+             or ds[v].dtype == bool]
+    rows = []
+    for v in names:
+        a = np.asarray(ds[v].values, dtype=float)
+        fin = a[np.isfinite(a)]
+        rows.append([v, str(ds[v].attrs.get("units", "")), _num(fin.min() if fin.size else None),
+                     _num(np.median(fin) if fin.size else None),
+                     _num(fin.max() if fin.size else None), str(a.size - fin.size),
+                     str(ds[v].attrs.get("description", ""))])
+    table = Table("Stored variables", ["variable", "unit", "min", "median", "max", "non-finite",
+                                       "description"], rows,
+                  "Over every grid point of the run.")
+    figs = []
+    if dims:
+        for v in names:
+            units = ds[v].attrs.get("units", "")
+            figs.append(ReportFigure(
+                f"map_{v}", v + (f" ({units})" if units and units != "1" else ""),
+                f"{v}: {ds[v].attrs.get('description', v)}; over "
+                + " × ".join(f"{d} ({p2.sizes[d]} values)" for d in dims)
+                + f". Parameters: {_params_text(p2, held)}.",
+                map_figure(p2, v), {"value": np.asarray(p2[v].values), "dims": dims}))
+    return [Section(f"Results ({kind})", [
+        ("", f"A '{kind}' sweep has no stability analysis of the coupled model: this report "
+             "shows its stored variables as computed.")], figs, [table])]
+
+
 def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS
                  ) -> dict[str, Path]:
     """``hrcmap report``: write RUN_DIR/report.html and/or RUN_DIR/report.pdf.
 
-    **Arguments:** `run_dir` (a sweep run), `formats` (``"html"``, ``"pdf"``, a list or a
-    comma-separated string). **Returns:** the written paths by format.
+    Each file is written to a temporary file in RUN_DIR and renamed over the target
+    (:mod:`hrcmap._io`), so a link planted at the target is replaced, never written through.
+
+    **Arguments:** `run_dir` (a complete sweep run, :func:`require_complete`), `formats`
+    (``"html"``, ``"pdf"``, a list or a comma-separated string). **Returns:** the written
+    paths by format.
     """
     formats = check_formats(formats)
     doc = run_document(run_dir)
     try:
         return write_document(doc, run_dir, formats)
+    except OSError as exc:
+        raise InputError("RUN_DIR", f"cannot write the report into {run_dir}: "
+                                    f"{exc.strerror or exc}") from None
     finally:
         doc.close()

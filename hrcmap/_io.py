@@ -8,7 +8,8 @@ alone; a reader never sees a half-written file; an error leaves the old target i
 and removes the temporary file.
 
 Public API: :func:`write_bytes_atomic`, :func:`write_text_atomic`, :func:`atomic_path`
-(for libraries that want a file name: matplotlib ``savefig``, ``PdfPages``, subprocesses).
+(for libraries that want a file name: matplotlib ``savefig``, ``PdfPages``, subprocesses),
+and :func:`check_output_dir`, the check of an output folder before anything is created.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic"]
+from ._errors import InputError
+
+__all__ = ["atomic_path", "check_output_dir", "write_bytes_atomic", "write_text_atomic"]
 
 
 def _file_mode() -> int:
@@ -39,7 +42,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     The temporary name keeps `path`'s suffix (matplotlib picks the format from it) and
     starts with a dot. On an exception inside the block the temporary file is removed and
-    `path` is left as it was.
+    `path` is left as it was; so it is when the block itself removes the temporary file
+    (nothing to write).
 
     **Arguments:**
 
@@ -55,6 +59,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     tmp = Path(tmp)
     try:
         yield tmp
+        if not os.path.lexists(tmp):
+            return
         os.chmod(tmp, _MODE)
         os.replace(tmp, path)
     except BaseException:
@@ -92,3 +98,35 @@ def write_text_atomic(path: str | Path, text: str, encoding: str = "utf-8") -> P
     **Returns:** `path` as a :class:`~pathlib.Path`.
     """
     return write_bytes_atomic(path, text.encode(encoding))
+
+
+def check_output_dir(path: str | Path, field: str = "--out") -> Path:
+    """Check that `path` can be an output folder, creating nothing.
+
+    It may exist as a folder (or a link to one) that is writable; if it is missing, its
+    nearest existing ancestor must be a writable folder, so that ``mkdir(parents=True)``
+    succeeds. Refused: a regular file at `path` or above it, and a dangling link at `path`
+    or above it.
+
+    **Arguments:**
+
+    - `path`: the output folder.
+    - `field`: the option named in the error (default ``"--out"``).
+
+    **Returns:** `path` as a :class:`~pathlib.Path`.
+
+    **Raises:** :class:`InputError` (field `field`).
+    """
+    path = Path(path)
+    p = path
+    while not os.path.lexists(p) and p != p.parent:
+        p = p.parent
+    if p.is_symlink() and not p.exists():
+        raise InputError(field, f"{p} is a dangling symbolic link; remove it or choose "
+                                "another folder")
+    if not p.is_dir():
+        where = "is" if p == path else f"is beneath {p}, which is"
+        raise InputError(field, f"{path} {where} not a folder; choose another folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(field, f"cannot write into {p} (permission denied)")
+    return path

@@ -57,3 +57,31 @@ def test_mode_follows_umask(tmp_path):
     os.umask(old)
     target = write_text_atomic(tmp_path / "a.json", "{}")
     assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~old
+
+
+def test_check_output_dir(tmp_path):
+    from hrcmap._errors import InputError
+    from hrcmap._io import check_output_dir
+
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "dangling").symlink_to(tmp_path / "gone")
+    (tmp_path / "linkdir").symlink_to(tmp_path)
+    for bad, why in ((tmp_path / "file", "not a folder"),
+                     (tmp_path / "file" / "sub" / "out", "beneath"),
+                     (tmp_path / "dangling", "dangling"),
+                     (tmp_path / "dangling" / "out", "dangling")):
+        with pytest.raises(InputError, match=why) as exc:
+            check_output_dir(bad)
+        assert exc.value.field == "--out"
+    for good in (tmp_path, tmp_path / "new" / "deeper", tmp_path / "linkdir" / "new"):
+        assert check_output_dir(good) == good
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "file", "linkdir"]
+
+
+def test_block_that_removes_the_temporary_leaves_target(tmp_path):
+    target = tmp_path / "frame.png"
+    target.write_bytes(b"old")
+    with atomic_path(target) as tmp:
+        tmp.unlink()
+    assert target.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == [
+        "frame.png"]

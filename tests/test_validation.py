@@ -7,7 +7,6 @@ faster than real time on the CI machine.
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -28,6 +27,7 @@ from hrcmap.validation import (  # noqa: E402
     dh_fk,
     parse_points,
     pick_points,
+    run_config,
     validate_point,
     velocity_chatter,
 )
@@ -151,13 +151,16 @@ def _fake_sweep():
     ds = xr.Dataset({k: (dims, res[k]) for k in ("stable", "spectral_abscissa", "boundary",
                                                   "force_eq", "mode")},
                     coords={"K_Rp": kp, "K_Rf": kf})
-    ds.attrs["config_toml"] = "[model]\nK_Hp = 10.0\nK_Hd = 50.0\n"
+    ds.attrs["config_toml"] = ("[model]\nK_Hp = 10.0\nK_Hd = 50.0\n"
+                               "[sweep.K_Rp]\nstart = 0.0\nstop = 10.0\nnum = 11\n"
+                               "[sweep.K_Rf]\nstart = -5.0\nstop = 10.0\nnum = 16\n")
+    ds.attrs["kind"] = "coupled"
     return ds
 
 
 def test_pick_points_auto():
     ds = _fake_sweep()
-    picks = dict(pick_points(ds, {}))
+    picks = dict(pick_points(ds))
     assert "deep stable" in picks and "unstable (divergence side)" in picks
     assert "near divergence boundary" in picks
     for label, pt in picks.items():
@@ -189,7 +192,7 @@ def cli(tmp_path, monkeypatch):
     run.mkdir()
     (run / "sweep.zarr").mkdir()
     monkeypatch.setattr("hrcmap.validation._validate.load_run",
-                        lambda run_dir: (ds, {"K_Hp": 10.0, "K_Hd": 50.0}))
+                        lambda run_dir: (ds, run_config(ds)))
     grp = _Group()
     grp.add_command(mod.command)
     return grp, run
@@ -219,8 +222,9 @@ def test_bad_example_and_missing_run(cli, tmp_path):
 def test_missing_store(tmp_path):
     from hrcmap.validation import load_run
 
-    with pytest.raises(InputError, match="sweep store"):
+    with pytest.raises(InputError, match="no manifest.json") as exc:
         load_run(tmp_path)
+    assert exc.value.field == "RUN_DIR"
 
 
 def test_cli_one_point(cli, tmp_path):
@@ -230,12 +234,22 @@ def test_cli_one_point(cli, tmp_path):
     r = CliRunner().invoke(grp, ["validate", str(run), "--points", "K_Rp=8,K_Rf=0",
                                  "--rate", "500", "--no-render", "--out", str(out)])
     assert r.exit_code == 0, r.output
-    recs = json.loads((out / "validation.json").read_text())
+    recs = _strict_json(out / "validation.json")
     assert len(recs) == 1
     rec = recs[0]
     for side in ("reduced", "mujoco"):
         assert set(rec[side]) >= {"stable", "force_eq", "growth_rate"}
     assert set(rec["params"]) >= {"K_Rp", "K_Rf", "K_Rd", "K_Hp", "K_HR", "x_Hr"}
     assert rec["agree"] and rec["reduced"]["stable"]
-    assert math.isnan(rec["mujoco"]["growth_rate"])
+    assert rec["mujoco"]["growth_rate"] is None  # NaN written as null (strict JSON)
     assert (out / "point_0.png").exists()
+    _strict_json(out / "summary.json")
+
+
+def _strict_json(path):
+    """Parse `path` refusing the non-standard NaN / Infinity literals."""
+
+    def refuse(name):
+        raise AssertionError(f"{path.name} holds the non-JSON literal {name}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)

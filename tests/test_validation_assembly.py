@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -36,7 +37,16 @@ def test_run_assembly_writes_json(tmp_path, monkeypatch):
     monkeypatch.setattr(asm, "beam_insertion", lambda *a, **k: {"task": "beam insertion",
                                                                "completed": True,
                                                                "time_s": 1.0,
-                                                               "peak_force_N": 1.0})
+                                                               "peak_force_N": 1.0,
+                                                               "time_to_force_s": math.nan})
+    (tmp_path / "victim").write_text("precious")
+    (tmp_path / "assembly.json").symlink_to(tmp_path / "victim")
     res = run_assembly(tmp_path, rate=500)
     assert len(res) == 2
-    assert json.loads((tmp_path / "assembly.json").read_text())[1]["completed"]
+    assert (tmp_path / "victim").read_text() == "precious"  # the link is replaced
+
+    def refuse(name):
+        raise AssertionError(f"assembly.json holds the non-JSON literal {name}")
+
+    recs = json.loads((tmp_path / "assembly.json").read_text(), parse_constant=refuse)
+    assert recs[1]["completed"] and recs[0]["time_to_force_s"] is None

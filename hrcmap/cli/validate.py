@@ -5,8 +5,11 @@
                     [--grip-damping B] [--no-render] --out DIR
     hrcmap validate --example ur5-assembly [--rate 500|1000] --out DIR
 
-Bad input raises :class:`hrcmap.InputError`, which the ``hrcmap`` group prints as one
-line and turns into exit code 2.
+RUN_DIR must be a complete sweep run of kind ``coupled`` (other kinds are refused with
+one line). The points' values are the sweep's (scenario and ``[model]`` included). Bad
+input raises :class:`hrcmap.InputError`, which the ``hrcmap`` group prints as one line and
+turns into exit code 2; every check (run, points, output folder) comes before anything is
+created, and every output replaces its file atomically (never written through a link).
 """
 
 from __future__ import annotations

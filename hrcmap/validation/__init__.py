@@ -7,8 +7,10 @@ Public API:
   (design.md eq. 2 by computed torque; the speed-control law of section 1.6) and the loop.
 - :class:`SimHand`, :class:`ForceSensor`: the human arm of eq. 3 and the flange sensor.
 - :func:`wall_mjcf`, :func:`peg_hole_mjcf`, :data:`CONTACT`: environments with contact.
-- :func:`validate_point`, :func:`validate_run`, :func:`load_run`, :func:`pick_points`,
-  :func:`velocity_chatter`: point validation (``hrcmap validate``).
+- :func:`validate_point`, :func:`validate_run`, :func:`load_run`, :func:`run_config`,
+  :func:`point_params`, :func:`pick_points`, :func:`velocity_chatter`: point validation
+  (``hrcmap validate``); :func:`capture_mujoco_warnings`: MuJoCo's warnings collected
+  instead of written to ``MUJOCO_LOG.TXT`` in the current directory.
 - :func:`run_assembly`: the two UR5 assembly experiments (``hrcmap validate --example``).
 
 Requires ``mujoco>=4.0.1`` (the ``mujoco`` extra).
@@ -27,10 +29,13 @@ from ._hand import ForceSensor, SimHand
 from ._ur5 import HOME_Q, build_ur5, dh_fk, ur5_mjcf
 from ._validate import (
     TOLERANCES,
+    capture_mujoco_warnings,
     fit_growth,
     load_run,
     parse_points,
     pick_points,
+    point_params,
+    run_config,
     simulate_mujoco,
     simulate_reduced,
     validate_point,
@@ -58,10 +63,13 @@ __all__ = [
     "dh_fk",
     "ur5_mjcf",
     "TOLERANCES",
+    "capture_mujoco_warnings",
     "fit_growth",
     "load_run",
     "parse_points",
     "pick_points",
+    "point_params",
+    "run_config",
     "simulate_mujoco",
     "simulate_reduced",
     "validate_point",

@@ -57,13 +57,13 @@ simulated time; the peak force is the largest |f| the sensor measured (tared).
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from .._errors import InputError
+from .._io import check_output_dir, write_text_atomic
 from ._controllers import Ur5Rig
 from ._environment import TOOL_CLASS, _contact_attrs, box_mjcf, peg_hole_mjcf
 from ._ur5 import HOME_Q, dh_fk
@@ -380,13 +380,15 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
 def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
                  progress=None) -> list:
     """``hrcmap validate --example ur5-assembly``: both experiments; writes
-    ``OUT/assembly.json`` and ``OUT/assembly_frame.png``.
+    ``OUT/assembly.json`` (strict JSON, NaN as null), ``OUT/assembly_frame.png`` and, only
+    when MuJoCo warned, ``OUT/MUJOCO_LOG.TXT``; each through a temporary file renamed over
+    its name (:mod:`hrcmap._io`), after the output folder was checked.
 
     The two UR5 experiments of design.md section 1.6, run in MuJoCo (section 4).
 
     **Arguments:**
 
-    - `out_dir`: output directory, created if missing; existing files are overwritten.
+    - `out_dir`: output directory, created if missing; existing files are replaced.
     - `rate`: control rate (Hz) of both experiments, a divisor of 2000.
     - `clearance`: radial clearance of the beam's hole (m), :func:`beam_insertion`.
     - `progress`: callable taking one message string per experiment, or None (silent).
@@ -394,14 +396,21 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
     **Returns:** the two results, ``[beam_insertion(...), pin_press(...)]`` (the pin with
     its defaults besides `rate`).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    if progress:
-        progress(f"beam insertion (clearance {clearance * 1e3:g} mm) ...")
-    beam = beam_insertion(clearance, rate=rate, frame_path=out / "assembly_frame.png")
-    if progress:
-        progress("interference-fit pin ...")
-    pin = pin_press(rate=rate)
+    from ._validate import _dumps, capture_mujoco_warnings, write_mujoco_log
+
+    out = check_output_dir(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--out", f"cannot create {out}: {exc.strerror or exc}") from None
+    with capture_mujoco_warnings() as warnings:
+        if progress:
+            progress(f"beam insertion (clearance {clearance * 1e3:g} mm) ...")
+        beam = beam_insertion(clearance, rate=rate, frame_path=out / "assembly_frame.png")
+        if progress:
+            progress("interference-fit pin ...")
+        pin = pin_press(rate=rate)
     res = [beam, pin]
-    (out / "assembly.json").write_text(json.dumps(res, indent=2))
+    write_mujoco_log(out, warnings)
+    write_text_atomic(out / "assembly.json", _dumps(res))
     return res

@@ -27,7 +27,11 @@ start or clip(8 / sigma, 2 s, 20 s) has passed.
 - ``force_eq`` (N): for a stable run the mean force on the robot along the axis over
   the last 5 % of the run (MuJoCo: the tared sensor reading the controller sees; reduced:
   its F), NaN for an unstable run. The reduced record reports ``analyze``'s exact
-  force_eq (NaN where there is no stable equilibrium) and its spectral abscissa.
+  force_eq (NaN where there is no stable equilibrium) and its spectral abscissa. Under
+  ramp references (v_Rr or v_Hr nonzero, e.g. scenario ``fig7_workspace``) the force
+  keeps changing and there is no rest force: the reduced ``force_eq`` is then its
+  trajectory's mean force over the same last 5 %, ``analyze``'s value is kept as
+  ``force_eq_analysis``.
 
 **Agreement** (``agree``): the verdicts are equal, and, when both are stable,
 |F_mj - F_red| <= 0.05 |F_red| + 0.02 N; when both are unstable,
@@ -40,8 +44,8 @@ the divergence boundary and near the flutter boundary (the stable point closest 
 |x_R,eq| <= 0.09 m (0.6 of the bound, room for overshoot), so that the run settles
 within 20 s inside the workspace; a point is
 used once), and one unstable point per boundary kind (``unstable (divergence side)``:
-det S <= 0; ``unstable (flutter side)``: det S > 0, which need not oscillate), the one
-closest to the stable set among those with growth rate 0.3 ... 6 1/s, so that it grows
+det S <= 0; ``unstable (criterion says stable)``: det S > 0, which need not oscillate),
+the one closest to the stable set among those with growth rate 0.3 ... 6 1/s, so that it grows
 measurably within the bound.
 
 **Environment.** A ``spring`` or ``wall`` environment of the run is applied to the tool
@@ -60,6 +64,8 @@ sampled law chattering in Mode II for K_Rf b_HR above about 1.
 
 from __future__ import annotations
 
+import contextlib
+import datetime
 import json
 import math
 import os
@@ -74,9 +80,10 @@ import scipy.linalg
 from scipy import ndimage
 
 from .._errors import InputError, suggest
+from .._io import atomic_path, check_output_dir, write_text_atomic
 from ..analysis._stability import analyze
 from ..sim._coupled import check_environment, environment_force
-from ..sim._params import MODEL_FIELDS, CoupledParams, resolve_gains
+from ..sim._params import MODEL_FIELDS, POLAR, CoupledParams, resolve_gains, validate_values
 from ._controllers import Ur5Rig, check_controller, check_rate, velocity_law_matrices
 from ._hand import SimHand
 
@@ -86,6 +93,10 @@ __all__ = [
     "CHATTER_AMPLITUDE",
     "TOLERANCES",
     "load_run",
+    "run_config",
+    "point_params",
+    "capture_mujoco_warnings",
+    "write_mujoco_log",
     "parse_points",
     "pick_points",
     "simulate_mujoco",
@@ -111,41 +122,97 @@ TOLERANCES = {
 
 # -- reading a run ----------------------------------------------------------------------
 def load_run(run_dir) -> tuple:
-    """Open a sweep run: ``(xarray.Dataset, fixed model parameters)``.
+    """Open a complete ``coupled`` sweep run: ``(xarray.Dataset, SweepConfig)``.
 
-    Reads ``RUN_DIR/sweep.zarr`` (``xarray.open_zarr``) and the ``[model]`` table of the
-    TOML in its ``config_toml`` attribute; scalar numbers not swept are the fixed
-    parameters, a string ``environment`` is kept under that key.
+    Checks the run (:func:`hrcmap.reports._document.require_complete`: manifest present,
+    readable and complete, ``sweep.zarr`` present), opens ``RUN_DIR/sweep.zarr``
+    (:func:`hrcmap.sweeps.open_run`) and parses the configuration stored with it
+    (:func:`run_config`), from which :func:`point_params` computes a point's values.
 
     **Arguments:**
 
-    - `run_dir`: directory of a run written by ``hrcmap sweep`` (str or path), holding
-      ``sweep.zarr``.
+    - `run_dir`: directory of a run written by ``hrcmap sweep`` (str or path).
 
-    **Returns:** ``(ds, fixed)``: the lazily opened dataset and a dict of the fixed model
-    parameters (floats, plus ``"environment"`` when the run set one).
+    **Returns:** ``(ds, cfg)``: the lazily opened dataset and the run's
+    :class:`hrcmap.sweeps.SweepConfig`.
 
-    **Raises:** :class:`InputError` (field ``RUN_DIR``) when there is no sweep store.
+    **Raises:** :class:`InputError` (field ``RUN_DIR``) for a folder that is not a complete
+    run, a stored configuration that does not parse, or a run of another kind than
+    ``coupled`` (the only kind the UR5 validation models).
     """
-    import xarray as xr
+    from ..reports._document import require_complete
+    from ..sweeps import open_run
 
-    store = Path(run_dir) / "sweep.zarr"
-    if not store.exists():
-        raise InputError("RUN_DIR", f"no sweep store at {store}; run `hrcmap sweep` first")
-    manifest_path = Path(run_dir) / "manifest.json"
-    if manifest_path.is_file() and not json.loads(manifest_path.read_text()).get("complete"):
-        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
-                                    "`hrcmap sweep ... --resume` first")
-    ds = xr.open_zarr(store, consolidated=False)
-    cfg = tomllib.loads(ds.attrs.get("config_toml", "")) if ds.attrs.get("config_toml") else {}
-    model = cfg.get("model", {})
-    fixed = {}
-    for k, v in model.items():
-        if k == "environment" and isinstance(v, str):
-            fixed[k] = v
-        elif isinstance(v, int | float) and not isinstance(v, bool) and k not in ds.dims:
-            fixed[k] = float(v)
-    return ds, fixed
+    require_complete(run_dir)
+    ds = open_run(run_dir)
+    cfg = run_config(ds)
+    if cfg.kind != "coupled":
+        raise InputError("RUN_DIR", f"{run_dir} is a '{cfg.kind}' run; `hrcmap validate` "
+                                    "supports the kind coupled only")
+    return ds, cfg
+
+
+def run_config(ds):
+    """The run's :class:`hrcmap.sweeps.SweepConfig`, parsed from the TOML stored with it.
+
+    The one parse of ``ds.attrs["config_toml"]`` (:func:`hrcmap.sweeps.parse_config`).
+
+    **Arguments:**
+
+    - `ds`: a run's dataset (:func:`load_run`).
+
+    **Returns:** the :class:`~hrcmap.sweeps.SweepConfig` the sweep ran with.
+
+    **Raises:** :class:`InputError` (field ``RUN_DIR``) when there is no stored
+    configuration or it does not parse.
+    """
+    from ..sweeps import parse_config
+
+    text = ds.attrs.get("config_toml")
+    if not text:
+        raise InputError("RUN_DIR", "the sweep store holds no configuration (config_toml); "
+                                    "run `hrcmap sweep` again")
+    try:
+        return parse_config(tomllib.loads(text))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("RUN_DIR", f"the stored configuration is not TOML: {exc}") from None
+    except InputError as exc:
+        raise InputError("RUN_DIR", f"the stored configuration is not valid: {exc}") from None
+
+
+def point_params(cfg, point: dict) -> tuple[dict, str]:
+    """The model values of a point of a run, merged as the sweep merged them.
+
+    Uses the sweep's own merge, :func:`hrcmap.sweeps._kinds.point_values`: registry
+    defaults < the scenario's values (e.g. ``fig7_workspace``: x_Hr = 0, v_Hr = -0.02) <
+    ``[model]`` < the point; K_nor/theta_mod become K_Rp/K_Rf (Z23 eq. 6). The
+    environment is the run's, or the scenario's when the run sets none (as the sweep).
+
+    **Arguments:**
+
+    - `cfg`: the run's :class:`~hrcmap.sweeps.SweepConfig` (:func:`run_config`).
+    - `point`: ``{name: value}``, values scalars or arrays of one shape (a grid); names
+      swept parameters or other model parameters.
+
+    **Returns:** ``(values, environment)``: every model field of
+    :data:`hrcmap.sim._params.MODEL_FIELDS` as a float (scalar `point`) or an array of
+    the point's shape, and ``"none"``, ``"spring"`` or ``"wall"``.
+    """
+    from ..sweeps._kinds import point_values
+
+    if not point:
+        raise InputError("points", "no parameter given")
+    arrs = {k: np.asarray(v, dtype=float) for k, v in point.items()}
+    shape = np.broadcast_shapes(*(a.shape for a in arrs.values()))
+    flat = {k: np.broadcast_to(a, shape).ravel() for k, a in arrs.items()}
+    values, scen = point_values(cfg, flat)
+    env = cfg.environment
+    if scen is not None and scen.environment is not None and env == "none":
+        env = scen.environment
+    out = {k: np.asarray(values[k]).reshape(shape) for k in MODEL_FIELDS}
+    if shape == ():
+        out = {k: float(v) for k, v in out.items()}
+    return out, env
 
 
 def _params(fixed: dict, point: dict) -> tuple[CoupledParams, str]:
@@ -156,12 +223,40 @@ def _params(fixed: dict, point: dict) -> tuple[CoupledParams, str]:
     return CoupledParams.create(**vals), env
 
 
+@contextlib.contextmanager
+def capture_mujoco_warnings():
+    """Collect MuJoCo's warnings instead of its default handling, which prints them and
+    appends them to ``MUJOCO_LOG.TXT`` in the current directory.
+
+    Installs a handler with ``mujoco.set_mju_user_warning`` and restores the previous one
+    on exit; a previous Python handler (an enclosing capture) also receives every message.
+
+    **Yields:** the list the messages are appended to (str, in order).
+    """
+    import mujoco
+
+    prev = mujoco.get_mju_user_warning()
+    messages: list[str] = []
+
+    def handler(msg):
+        messages.append(str(msg))
+        if callable(prev):
+            prev(msg)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(prev)
+
+
 # -- choosing points ----------------------------------------------------------------------
-def parse_points(text: str, ds) -> list[dict]:
+def parse_points(text: str, ds, cfg=None) -> list[dict]:
     """Parse ``"K_Rp=1,K_Rf=2;K_Rp=3,K_Rf=-1"`` against the sweep's dimensions.
 
     Every swept dimension must be given, within its range; other model parameters may be
-    overridden.
+    overridden, within their admissible ranges (:func:`hrcmap.sim._params.validate_values`),
+    except K_Rp/K_Rf in a run that sets K_nor/theta_mod. Nothing is run or written.
 
     **Arguments:**
 
@@ -169,12 +264,19 @@ def parse_points(text: str, ds) -> list[dict]:
       ``NAME=VALUE`` (the ``--points`` option of ``hrcmap validate``).
     - `ds`: the sweep's dataset (:func:`load_run`); the dimensions of its ``stable``
       variable are the swept parameters, and its coordinates give their ranges.
+    - `cfg`: the run's :class:`~hrcmap.sweeps.SweepConfig`; default :func:`run_config`
+      of `ds`.
 
     **Returns:** one ``{name: float}`` dict per point, in the order given.
 
-    **Raises:** :class:`InputError` (field ``points``).
+    **Raises:** :class:`InputError` (field ``points``, or ``points.NAME`` for a value out
+    of its range).
     """
+    cfg = run_config(ds) if cfg is None else cfg
     dims = list(ds["stable"].dims)
+    polar = bool(set(POLAR) & (set(dims) | set(cfg.fixed)))
+    allowed = dims + [n for n in MODEL_FIELDS if n not in dims
+                      and not (polar and n in ("K_Rp", "K_Rf"))]
     out = []
     for chunk in [c for c in text.split(";") if c.strip()]:
         pt = {}
@@ -182,14 +284,23 @@ def parse_points(text: str, ds) -> list[dict]:
             if "=" not in item:
                 raise InputError("points", f"'{item.strip()}' is not NAME=VALUE")
             name, val = (s.strip() for s in item.split("=", 1))
-            if name not in dims and name not in MODEL_FIELDS:
+            if polar and name in ("K_Rp", "K_Rf") and name not in dims:
+                raise InputError("points", f"the run derives {name} from K_nor/theta_mod; "
+                                           "give those instead")
+            if name not in allowed:
                 raise InputError("points", f"unknown parameter '{name}'"
-                                           + suggest(name, dims + list(MODEL_FIELDS)))
+                                           + suggest(name, allowed))
+            if name in pt:
+                raise InputError("points", f"{name} is given twice in one point")
             try:
                 pt[name] = float(val)
             except ValueError:
                 raise InputError("points", f"{name}: '{val}' is not a number") from None
-            if name in dims:
+            if not math.isfinite(pt[name]):
+                raise InputError("points", f"{name}={val} is not a finite number")
+            if name not in dims:
+                validate_values({name: pt[name]}, prefix="points")
+            else:
                 c = np.asarray(ds[name].values, dtype=float)
                 lo, hi = float(c.min()), float(c.max())
                 tol = 1e-9 * max(1.0, abs(lo), abs(hi))
@@ -205,7 +316,7 @@ def parse_points(text: str, ds) -> list[dict]:
     return out
 
 
-def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
+def pick_points(ds, cfg=None) -> list[tuple[str, dict]]:
     """The ``auto`` choice of points (module docstring; design.md section 4: stable, near a
     boundary, unstable).
 
@@ -213,12 +324,13 @@ def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
 
     - `ds`: the sweep's dataset (:func:`load_run`) with the ``stable``,
       ``spectral_abscissa`` and ``boundary`` variables over the swept grid.
-    - `fixed`: the run's fixed model parameters (:func:`load_run`), used with every grid
-      point to compute the reduced equilibrium x_R,eq that screens the stable picks.
+    - `cfg`: the run's :class:`~hrcmap.sweeps.SweepConfig` (default :func:`run_config` of
+      `ds`), whose values (:func:`point_params`) are used with every grid point to
+      compute the reduced equilibrium x_R,eq that screens the stable picks.
 
     **Returns:** a list of ``(label, point)``, label one of ``"deep stable"``,
     ``"near divergence boundary"``, ``"unstable (divergence side)"``, ``"near flutter
-    boundary"``, ``"unstable (flutter side)"`` (those the grid offers), point a
+    boundary"``, ``"unstable (criterion says stable)"`` (those the grid offers), point a
     ``{dimension: float}`` dict of grid values. Empty when no point qualifies.
     """
     dims = list(ds["stable"].dims)
@@ -227,9 +339,9 @@ def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
     stable = np.asarray(ds["stable"].values, dtype=bool)
     sa = np.asarray(ds["spectral_abscissa"].values, dtype=float)
     boundary = np.asarray(ds["boundary"].values)
-    pts = {d: g for d, g in zip(dims, grids, strict=True)}
-    p, env = _params(fixed, pts)
-    x_eq = analyze(p, env)["x_R_eq"]
+    cfg = run_config(ds) if cfg is None else cfg
+    vals, env = point_params(cfg, {d: g for d, g in zip(dims, grids, strict=True)})
+    x_eq = analyze(CoupledParams(**vals), env)["x_R_eq"]
     sampling = [1.0 / max(len(c) - 1, 1) for c in coords]
 
     def dist_to(mask):
@@ -266,7 +378,9 @@ def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
         grow &= ~taken
         if grow.any():
             score = np.where(grow, ds_ if ds_ is not None else sa, np.inf)
-            picks.append((f"unstable ({name} side)",
+            # Neutral name: the det S > 0 side need not oscillate (module docstring).
+            picks.append(("unstable (divergence side)" if code == 1
+                          else "unstable (criterion says stable)",
                           point_at(np.unravel_index(np.argmin(score), score.shape))))
     return picks
 
@@ -404,8 +518,10 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     - `tool_mass`: mass of the handle beyond the sensor (kg); default 0.
 
     **Returns:** ``{"t", "x_R", "v_R", "x_H", "F", "f_meas", "tau_max_frac", "diverged",
-    "real_time_factor"}``; ``F`` is the force applied by the hand, ``f_meas`` the tared
-    sensor force the controller used, both along the axis, sampled per control tick.
+    "real_time_factor", "mujoco_warnings", "rig"}``; ``F`` is the force applied by the
+    hand, ``f_meas`` the tared sensor force the controller used, both along the axis,
+    sampled per control tick; ``mujoco_warnings`` the messages MuJoCo raised during the
+    run (:func:`capture_mujoco_warnings`: none goes to ``MUJOCO_LOG.TXT``).
     """
     rig = Ur5Rig(controller, rate=rate, mass_scale=mass_scale, noise_std=noise_std,
                  bias=bias, seed=seed, mjcf={"tool_mass": tool_mass})
@@ -449,8 +565,10 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
             return True
         return False
 
-    rig.run(duration, external=external, on_tick=on_tick)
+    with capture_mujoco_warnings() as warnings:
+        rig.run(duration, external=external, on_tick=on_tick)
     out = {k: np.asarray(v) for k, v in log.items()}
+    out["mujoco_warnings"] = list(warnings)
     out["tau_max_frac"] = float(out.pop("tau").max(initial=0.0))
     out["diverged"] = state["diverged"] or not np.all(np.isfinite(out["x_R"]))
     out["real_time_factor"] = rig.t / max(rig.wall_time, 1e-9)
@@ -565,7 +683,10 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
         red_run["diverged"] = bool(np.nanmax(dev) > 0.9 * BOUND)
     v_ss = _ramp_velocity(p, env)
     red_s = summarise(red_run, v_ss)
-    red = {"stable": bool(res["stable"]), "force_eq": res["force_eq"],
+    ramp = bool(float(p.v_Rr) or float(p.v_Hr))  # no rest force: compare the same window
+    red = {"stable": bool(res["stable"]),
+           "force_eq": red_s["force_eq"] if ramp and res["stable"] else res["force_eq"],
+           "force_eq_analysis": res["force_eq"],
            "growth_rate": red_s["growth_rate"] if not res["stable"] else math.nan,
            "spectral_abscissa": res["spectral_abscissa"],
            "boundary": int(res["boundary"]), "mode": int(res["mode"]),
@@ -573,7 +694,8 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     mj_s = summarise(mj, v_ss, force_key="f_meas")
     mj_s.update(duration_s=float(mj["t"][-1]) if len(mj["t"]) else 0.0,
                 diverged=bool(mj["diverged"]), max_torque_fraction=mj["tau_max_frac"],
-                real_time_factor=mj["real_time_factor"])
+                real_time_factor=mj["real_time_factor"],
+                mujoco_warnings=len(mj["mujoco_warnings"]))
     rec = {"label": label,
            "params": {k: float(np.asarray(v)) for k, v in p.as_dict().items()},
            "environment": env, "controller": controller, "rate": rate,
@@ -653,7 +775,8 @@ def _plot(rec: dict, path: Path) -> None:
     ax[0].set_title(f"{rec['label']}: K_Rp={g['K_Rp']:.3g}, K_Rf={g['K_Rf']:.3g}, "
                     f"{rec['controller']} {rec['rate']} Hz, agree={rec['agree']}")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:  # never through a link planted at the target
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
 
 
@@ -678,10 +801,20 @@ def render_frame(xml: str, qpos, path, backends=("egl", "osmesa")) -> dict:
     """Render one frame of the MJCF `xml` at joint positions `qpos` to `path` (PNG).
 
     Runs in a subprocess per backend, because ``MUJOCO_GL`` is read when mujoco is
-    imported. **Returns:** ``{"backend": name or None, "errors": {name: message}}``.
+    imported, with a temporary working directory (a ``MUJOCO_LOG.TXT`` stays there). The
+    frame is written to a temporary file and renamed over `path` (:mod:`hrcmap._io`).
+
+    **Arguments:**
+
+    - `xml`: the MJCF text of the model.
+    - `qpos`: its joint positions (array of the model's nq).
+    - `path`: the PNG file to write; its folder must exist.
+    - `backends`: ``MUJOCO_GL`` values to try in order.
+
+    **Returns:** ``{"backend": name or None, "errors": {name: message}}``.
     """
     errors = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, atomic_path(path) as part:
         xml_path = Path(tmp) / "model.xml"
         xml_path.write_text(xml)
         qpos_path = Path(tmp) / "qpos.npy"
@@ -694,25 +827,47 @@ def render_frame(xml: str, qpos, path, backends=("egl", "osmesa")) -> dict:
                 env["PYOPENGL_PLATFORM"] = "egl"
             try:
                 r = subprocess.run([sys.executable, "-c", _RENDER_CODE, str(xml_path),
-                                    str(qpos_path), str(path)], env=env,
+                                    str(qpos_path), str(part)], env=env, cwd=tmp,
                                    capture_output=True, text=True, timeout=120)
             except subprocess.TimeoutExpired:
                 errors[be] = "timed out"
                 continue
-            if r.returncode == 0 and Path(path).exists():
+            if r.returncode == 0 and part.stat().st_size > 0:
                 return {"backend": be, "errors": errors}
             errors[be] = (r.stderr.strip().splitlines() or ["failed"])[-1]
+        part.unlink()  # nothing rendered: leave `path` as it was
     return {"backend": None, "errors": errors}
 
 
 def _json_safe(x):
+    """Strict-JSON data: keys starting with ``_`` dropped, NaN and infinities as null."""
     if isinstance(x, dict):
         return {k: _json_safe(v) for k, v in x.items() if not k.startswith("_")}
     if isinstance(x, list | tuple):
         return [_json_safe(v) for v in x]
     if isinstance(x, np.generic):
-        return x.item()
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
     return x
+
+
+def _dumps(data) -> str:
+    """Strict JSON (``allow_nan=False``), as ``certificates.json``."""
+    return json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n"
+
+
+def write_mujoco_log(out: Path, messages) -> Path | None:
+    """Write MuJoCo's warnings (:func:`capture_mujoco_warnings`) to ``OUT/MUJOCO_LOG.TXT``.
+
+    **Arguments:** `out`: the output folder (exists); `messages`: the warning strings.
+    **Returns:** the file written, or None when there is no message (nothing written).
+    """
+    if not messages:
+        return None
+    stamp = datetime.datetime.now().strftime("%a %b %d %H:%M:%S %Y")
+    return write_text_atomic(Path(out) / "MUJOCO_LOG.TXT",
+                             "".join(f"WARNING {stamp}: {m}\n" for m in messages))
 
 
 def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000,
@@ -720,16 +875,21 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
                  progress=None) -> list:
     """``hrcmap validate``: validate points of a sweep run and write the outputs.
 
-    Writes ``OUT/validation.json`` (one record per point, :func:`validate_point`; NaN is
-    written as the JSON literal ``NaN`` that Python's json reads back),
-    ``OUT/point_<i>.png`` (both trajectories), ``OUT/frame.png`` (one rendered frame) and
-    ``OUT/summary.json`` (tolerances, render backend, the velocity law's chatter check).
-    design.md section 4.
+    Writes ``OUT/validation.json`` (one record per point, :func:`validate_point`; strict
+    JSON, NaN and infinities as ``null``), ``OUT/point_<i>.png`` (both trajectories),
+    ``OUT/frame.png`` (one rendered frame), ``OUT/summary.json`` (tolerances, render
+    backend, the velocity law's chatter check) and, only when MuJoCo warned,
+    ``OUT/MUJOCO_LOG.TXT``. design.md section 4.
+
+    Everything is checked first (the run, the points and their values, the output
+    folder); only then is OUT created. Each file is written to a temporary file in OUT and
+    renamed over its name (:mod:`hrcmap._io`): a link planted there is replaced, never
+    written through. The point's values are the sweep's (:func:`point_params`).
 
     **Arguments:**
 
     - `run_dir`: the sweep run (:func:`load_run`).
-    - `out_dir`: output directory, created if missing; existing files are overwritten.
+    - `out_dir`: output directory, created if missing; existing files are replaced.
     - `points`: ``"auto"`` (:func:`pick_points`) or the ``NAME=VALUE`` text of
       :func:`parse_points` (records labelled ``"user"``).
     - `controller`: ``"osc"`` or ``"velocity"`` (:func:`simulate_mujoco`); with
@@ -746,36 +906,49 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     """
     check_controller(controller)
     rate = check_rate(rate)
-    ds, fixed = load_run(run_dir)
+    ds, cfg = load_run(run_dir)
     if points == "auto":
-        chosen = pick_points(ds, fixed)
+        chosen = pick_points(ds, cfg)
         if not chosen:
             raise InputError("points", "the sweep has no point that `auto` can use")
     else:
-        chosen = [("user", pt) for pt in parse_points(points, ds)]
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+        chosen = [("user", pt) for pt in parse_points(points, ds, cfg)]
+    runs = []
+    for label, pt in chosen:
+        vals, env = point_params(cfg, pt)
+        CoupledParams.create(**vals)  # refuse an inadmissible point before writing
+        runs.append((label, pt, vals, env))
+    out = check_output_dir(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--out", f"cannot create {out}: {exc.strerror or exc}") from None
     records = []
     first_rig = None
-    for i, (label, pt) in enumerate(chosen):
-        if progress:
-            progress(f"point {i + 1}/{len(chosen)} ({label}): {pt}")
-        rec = validate_point(pt, fixed, controller=controller, rate=rate,
-                             mass_scale=mass_scale, noise_std=noise_std, bias=bias,
-                             b_HR=b_HR, label=label, keep_runs=True)
-        rec["point"] = pt
-        rec["plot"] = f"point_{i}.png"
-        _plot(rec, out / rec["plot"])
-        if first_rig is None:
-            first_rig = rec["_runs"]["mujoco"]["rig"]
-        records.append(_json_safe(rec))
-    (out / "validation.json").write_text(json.dumps(records, indent=2))
-    summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x",
-               "controller": controller, "rate": rate, "mass_scale": mass_scale,
-               "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
-    if controller == "velocity":
-        summary["chatter"] = velocity_chatter(rate=rate)
-    if render and first_rig is not None:
-        summary["render"] = render_frame(first_rig.xml, first_rig.d.qpos, out / "frame.png")
-    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2))
+    with capture_mujoco_warnings() as warnings:
+        for i, (label, pt, vals, env) in enumerate(runs):
+            if progress:
+                progress(f"point {i + 1}/{len(runs)} ({label}): {pt}")
+            rec = validate_point(vals, {"environment": env}, controller=controller,
+                                 rate=rate, mass_scale=mass_scale, noise_std=noise_std,
+                                 bias=bias, b_HR=b_HR, label=label, keep_runs=True)
+            rec["point"] = pt
+            rec["plot"] = f"point_{i}.png"
+            _plot(rec, out / rec["plot"])
+            if first_rig is None:
+                first_rig = rec["_runs"]["mujoco"]["rig"]
+            records.append(_json_safe(rec))
+        write_text_atomic(out / "validation.json", _dumps(records))
+        summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x",
+                   "controller": controller, "rate": rate, "mass_scale": mass_scale,
+                   "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
+        if controller == "velocity":
+            summary["chatter"] = velocity_chatter(rate=rate)
+        if render and first_rig is not None:
+            summary["render"] = render_frame(first_rig.xml, first_rig.d.qpos,
+                                             out / "frame.png")
+    summary["mujoco_warnings"] = len(warnings)
+    if write_mujoco_log(out, warnings) and progress:
+        progress(f"MuJoCo warned {len(warnings)} times; see {out / 'MUJOCO_LOG.TXT'}")
+    write_text_atomic(out / "summary.json", _dumps(summary))
     return records

@@ -253,3 +253,16 @@ def _strict_json(path):
         raise AssertionError(f"{path.name} holds the non-JSON literal {name}")
 
     return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_parse_points_polar_run_refuses_cartesian_override():
+    """In a run that derives K_Rp/K_Rf from K_nor/theta_mod, a K_Rp override is refused
+    (the sweep's merge would reject the mix later, after writing)."""
+    ds = _fake_sweep().rename({"K_Rp": "K_nor", "K_Rf": "theta_mod"})
+    ds = ds.assign_coords(K_nor=np.linspace(1.0, 10.0, 11),
+                          theta_mod=np.linspace(0.0, 3.0, 16))
+    ds.attrs["config_toml"] = ("[sweep.K_nor]\nstart = 1.0\nstop = 10.0\nnum = 11\n"
+                               "[sweep.theta_mod]\nstart = 0.0\nstop = 3.0\nnum = 16\n")
+    assert parse_points("K_nor=2,theta_mod=1", ds) == [{"K_nor": 2.0, "theta_mod": 1.0}]
+    with pytest.raises(InputError, match="derives K_Rp"):
+        parse_points("K_nor=2,theta_mod=1,K_Rp=3", ds)

@@ -286,7 +286,7 @@ def parse_points(text: str, ds, cfg=None) -> list[dict]:
             name, val = (s.strip() for s in item.split("=", 1))
             if polar and name in ("K_Rp", "K_Rf") and name not in dims:
                 raise InputError("points", f"the run derives {name} from K_nor/theta_mod; "
-                                           "give those instead")
+                                           "it cannot be overridden")
             if name not in allowed:
                 raise InputError("points", f"unknown parameter '{name}'"
                                            + suggest(name, allowed))

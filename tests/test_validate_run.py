@@ -182,7 +182,9 @@ def test_capture_keeps_mujoco_log_out_of_the_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with capture_mujoco_warnings() as got:
         provoke_mujoco_warning()
-    assert len(got) == 1 and "QVEL" in got[0]
+        with capture_mujoco_warnings() as inner:  # as simulate_mujoco inside validate_run
+            provoke_mujoco_warning()
+    assert len(inner) == 1 and len(got) == 2 and "QVEL" in got[0]
     assert list(tmp_path.iterdir()) == []
     provoke_mujoco_warning()  # the oracle: without the capture MuJoCo writes to the cwd
     assert [p.name for p in tmp_path.iterdir()] == ["MUJOCO_LOG.TXT"]

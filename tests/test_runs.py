@@ -193,7 +193,7 @@ def test_damaged_or_deleted_store_is_rebuilt_by_resume(config, reference, tmp_pa
 def test_folder_with_only_a_temporary_manifest_counts_as_empty(config, reference, tmp_path):
     run = tmp_path / "run"
     run.mkdir()
-    (run / ".manifest.json.tmp").write_text('{"config_ha')  # killed mid-write
+    (run / ".manifest.k2j1x.tmp.json").write_text('{"config_ha')  # killed mid-write
     (run / LOCK).write_text("12345\n")
     line = one_line_error(sweep(config, run, "--resume"))  # nothing to resume: say so
     assert "holds no hrcmap run" in line and "drop --resume" in line

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import click
 
@@ -76,11 +77,15 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
         return
     if run_dir is None:
         raise InputError("RUN_DIR", "give a sweep run directory (or --example ur5-assembly)")
+    from ..sweeps._runs import run_lock
     from ..validation._validate import validate_run
 
-    recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
-                        mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
-                        render=not no_render, progress=lambda s: click.echo(s, err=True))
+    if not Path(run_dir).is_dir():
+        raise InputError("RUN_DIR", f"{run_dir} is not a folder holding an hrcmap run")
+    with run_lock(Path(run_dir), exclusive=False, create=False):  # no writer meanwhile
+        recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
+                            mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
+                            render=not no_render, progress=lambda s: click.echo(s, err=True))
     for r in recs:
         red, mj = r["reduced"], r["mujoco"]
         click.echo(json.dumps({"label": r["label"], "point": r["point"],

@@ -779,38 +779,20 @@ REPORT_KINDS = ("coupled", "otg", "penducobot")
 
 
 def require_complete(run_dir: str | Path) -> dict:
-    """Refuse a run folder that is not a complete sweep run; the one completeness check of
-    ``hrcmap report`` and ``hrcmap validate``.
+    """Refuse a run folder that is not a complete, intact sweep run (the run layer's one
+    check, :meth:`hrcmap.sweeps.Run.open`, used by every reader).
 
     **Arguments:** `run_dir`: the run folder (``hrcmap sweep --out``).
 
     **Returns:** its manifest (``manifest.json``, a dict with ``complete`` true).
 
     **Raises:** :class:`InputError` (field ``RUN_DIR``) when the folder is missing, when
-    ``manifest.json`` is missing, unreadable, not JSON or not an object, when the run is
-    not complete, or when ``sweep.zarr`` is missing.
+    ``manifest.json`` is missing or damaged, when the run is not complete, or when the
+    store is missing or a chunk fails its checksum.
     """
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise InputError("RUN_DIR", f"{run_dir} is not a folder; give a run written by "
-                                    "`hrcmap sweep`")
-    path = run_dir / "manifest.json"
-    if not path.is_file():
-        raise InputError("RUN_DIR", f"{run_dir} holds no manifest.json: not a run written "
-                                    "by `hrcmap sweep`")
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        why = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
-        raise InputError("RUN_DIR", f"cannot read {path}: {why}") from None
-    if not isinstance(manifest, dict):
-        raise InputError("RUN_DIR", f"{path} is not a run manifest (not a JSON object)")
-    if manifest.get("complete") is not True:
-        raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
-                                    "`hrcmap sweep ... --resume` first")
-    if not (run_dir / "sweep.zarr").is_dir():
-        raise InputError("RUN_DIR", f"{run_dir} holds no sweep.zarr; run `hrcmap sweep` again")
-    return manifest
+    from ..sweeps import Run
+
+    return Run.open(run_dir).manifest
 
 
 def _kind_sections(ds, kind: str) -> list[Section]:
@@ -858,12 +840,16 @@ def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS
     (``"html"``, ``"pdf"``, a list or a comma-separated string). **Returns:** the written
     paths by format.
     """
+    from ..sweeps._runs import run_lock
+
     formats = check_formats(formats)
-    doc = run_document(run_dir)
-    try:
-        return write_document(doc, run_dir, formats)
-    except OSError as exc:
-        raise InputError("RUN_DIR", f"cannot write the report into {run_dir}: "
-                                    f"{exc.strerror or exc}") from None
-    finally:
-        doc.close()
+    require_complete(run_dir)  # before the lock file is touched
+    with run_lock(Path(run_dir)):  # the report is written into the run: one writer
+        doc = run_document(run_dir)
+        try:
+            return write_document(doc, run_dir, formats)
+        except OSError as exc:
+            raise InputError("RUN_DIR", f"cannot write the report into {run_dir}: "
+                                        f"{exc.strerror or exc}") from None
+        finally:
+            doc.close()

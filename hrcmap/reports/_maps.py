@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError, suggest
+from .._io import atomic_path
 
 __all__ = ["plot_map", "map_figure"]
 
@@ -122,6 +123,7 @@ def plot_map(ds, variable: str, out: str | Path) -> Path:
         raise InputError("--out", "use a .png, .pdf or .svg file name")
     fig = map_figure(ds, variable)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
+    with atomic_path(out) as tmp:  # replaces a link at `out`, never writes through it
+        fig.savefig(tmp, dpi=130, format=out.suffix.lower()[1:])
     _matplotlib().close(fig)
     return out

@@ -270,11 +270,11 @@ def _repair_markers(out: Path, cfg: SweepConfig, plan: ChunkPlan, manifest: dict
     mdir = out / MARKERS
     mdir.mkdir(exist_ok=True)
     for p in mdir.iterdir():
-        if p.suffix == ".done" and not (p.stem.isdigit() and int(p.stem) < plan.count):
+        if p.name.startswith("."):  # a marker's temporary file, left by a kill
+            p.unlink()
+        elif p.suffix == ".done" and not (p.stem.isdigit() and int(p.stem) < plan.count):
             p.unlink()
             _warn(f"removed a stray marker {p.name}")
-        elif p.name.endswith(".tmp"):
-            p.unlink()
     names = list(KINDS[cfg.kind].variables(cfg)) + [
         v for v in manifest.get("augmented", []) if v not in KINDS[cfg.kind].variables(cfg)]
     bad = verify_chunks(out, names, plan.count, plan.grid)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import InputError, RunError
+from .._io import write_text_atomic
 from ._zarr import STORE, open_store
 
 __all__ = ["Run", "open_run", "run_lock", "check_out_path", "counts_as_empty", "read_manifest",
@@ -81,7 +82,12 @@ def counts_as_empty(out: Path) -> bool:
     out = Path(out)
     if not out.exists():
         return True
-    return all(p.name in _OWN_TEMP for p in out.iterdir())
+    return all(_own_temp(p.name) for p in out.iterdir())
+
+
+def _own_temp(name: str) -> bool:
+    # The lock, and a manifest's temporary file (hrcmap._io names it .manifest.*.tmp.json).
+    return name in _OWN_TEMP or (name.startswith(f".{Path(MANIFEST).stem}.") and ".tmp" in name)
 
 
 @contextlib.contextmanager
@@ -153,9 +159,7 @@ def read_manifest(run_dir: Path) -> dict:
 
 def write_manifest(run_dir: Path, manifest: dict) -> None:
     """Write the manifest atomically (a temporary file renamed over it)."""
-    tmp = Path(run_dir) / f".{MANIFEST}.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2, allow_nan=False))
-    os.replace(tmp, Path(run_dir) / MANIFEST)
+    write_text_atomic(Path(run_dir) / MANIFEST, json.dumps(manifest, indent=2, allow_nan=False))
 
 
 # --------------------------------------------------------------------------- markers
@@ -186,10 +190,8 @@ def chunk_record(run_dir: Path, names, chunk_id: int, grid: tuple[int, ...]) -> 
 
 def write_marker(run_dir: Path, chunk_id: int, record: dict) -> None:
     """Atomically write (or replace) chunk `chunk_id`'s marker with its `record`."""
-    d = Path(run_dir) / MARKERS
-    tmp = d / f".{chunk_id}.tmp"
-    tmp.write_text(json.dumps({"chunk": chunk_id, "variables": record}, sort_keys=True))
-    os.replace(tmp, d / f"{chunk_id}.done")
+    write_text_atomic(Path(run_dir) / MARKERS / f"{chunk_id}.done",
+                      json.dumps({"chunk": chunk_id, "variables": record}, sort_keys=True))
 
 
 def _read_marker(path: Path) -> dict | None:
@@ -445,7 +447,7 @@ def check_run(run_dir) -> tuple[list[str], int]:
             if d not in ds.coords or not np.array_equal(ds[d].values, run.cfg.axes[d]):
                 problems.append(f"coordinate {d} differs from the stored config")
         for p in sorted((path / MARKERS).glob("*.done")) if (path / MARKERS).is_dir() else []:
-            if not (p.stem.isdigit() and int(p.stem) < run.n_chunks):
+            if not p.name.startswith(".") and not (p.stem.isdigit() and int(p.stem) < run.n_chunks):
                 problems.append(f"stray marker {MARKERS}/{p.name} (no such chunk)")
         done = done_chunks(path, run.n_chunks)
         bad = verify_chunks(path, run.variables, run.n_chunks, run.grid, done)

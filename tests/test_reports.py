@@ -237,6 +237,23 @@ def test_report_html_and_pdf(run4):
         doc.close()
 
 
+#: What a report must say wherever it shows the paper's criterion (issue 9).
+EQ26_SIGN = "Z23 eq. 26 (and θ_c of eq. 27) is shown in hrcmap's sign convention, F = −K_HR"
+
+
+def test_report_says_eq26_is_in_hrcmaps_sign_convention(run4, tmp_path):
+    doc = run_document(run4)
+    try:
+        stability = [s for s in doc.sections if s.title == "Stability"][0]
+        assert any(EQ26_SIGN in text for _, text in stability.paragraphs)
+        caption = [f for f in doc.figures if f.key == "stability_map"][0].caption
+        assert EQ26_SIGN in caption and "docs/model.md §1.3" in caption
+        body = check_html(write_document(doc, tmp_path, "html")["html"], doc)
+        assert body.count(EQ26_SIGN) >= 2  # the section's text and the map's caption
+    finally:
+        doc.close()
+
+
 def test_report_cli_and_bad_input(run4, tmp_path):
     res = invoke("report", run4, "--format", "html")
     assert res.exit_code == 0, res.output
@@ -330,6 +347,10 @@ def test_reproduce_zhao2023_quick_end_to_end(tmp_path):
     check_html(res["html"], doc)
     text = check_pdf(res["pdf"], doc, n_pages=res["pdf_pages"])
     assert text.count("The paper (Fig.") == 7 and text.count("hrcmap finds") == 7
+    # The paper's eq. 26, written out in Fig. 4a's text, is said to be in hrcmap's sign.
+    sec4 = [s for s in doc.sections if s.title.startswith("Fig. 4a")][0]
+    paper = [t for label, t in sec4.paragraphs if label.startswith("The paper")][0]
+    assert "K_Rp K_Hp + (K_Rp K_Hf + K_Hp K_Rf) K_HR > 0" in paper and EQ26_SIGN in paper
     # Fig. 4a draws the fig4 run's exact boundary and criterion boundary.
     ds4 = open_run(out / "fig4").load()
     f4 = by_key["z23_fig4a"].data

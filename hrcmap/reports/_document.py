@@ -45,6 +45,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._figures import (
+    EQ26_CONVENTION,
     ReportFigure,
     certified_figure,
     force_figure,
@@ -709,7 +710,8 @@ def run_document(run_dir: str | Path) -> Document:
             ("", "The exact verdict (all eigenvalues of A in the open left half-plane) "
                  "against the paper's criterion det S > 0 (Z23 eq. 26). The criterion is "
                  "necessary, not sufficient: where it says stable and the exact test does "
-                 "not, the coupled system loses stability by oscillation (flutter).")],
+                 "not, the coupled system loses stability by oscillation (flutter). "
+                 + EQ26_CONVENTION)],
             figs))
         if dims == ["theta_mod"]:
             fixed = {**_defaults(), **_fixed(ds)}

@@ -48,6 +48,7 @@ from ._document import (
     write_document,
 )
 from ._figures import (
+    EQ26_CONVENTION,
     MODE_LABELS,
     certified_figure,
     force_figure,
@@ -296,7 +297,8 @@ def _fig4a(ds, certs, validation) -> Section:
     paras = [("The paper (Fig. 4a, eqs. 26–27)",
               "The stable region in the (K_Rp, K_Rf) plane is bounded by the determinant "
               "condition K_Rp K_Hp + (K_Rp K_Hf + K_Hp K_Rf) K_HR > 0: Modes I, II and III "
-              "are stable, and Mode IV is stable up to the critical angle θ_c."),
+              "are stable, and Mode IV is stable up to the critical angle θ_c. "
+              + EQ26_CONVENTION),
              ("hrcmap finds", found)]
     if "certified" in ds:
         c = np.asarray(ds["certified"].values, dtype=bool)

@@ -1,35 +1,122 @@
-"""The notebooks in notebooks/ run top to bottom (nbclient, kernel ``python3``) in under a
-minute each, on this environment's interpreter."""
+"""The notebooks in notebooks/ run top to bottom (nbclient, kernel ``python3``) on this
+environment's interpreter, and the numbers they print are right: each notebook's key
+results are recomputed here from independent oracles (numpy eigenvalues of the model
+written out anew, closed forms). Their speed belongs to the benchmarks, not here."""
 
+import math
+import re
 import sys
-import time
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
+# The paper's human values (Z23 section 4) and hrcmap's K_Rd, as the notebooks use them.
+PAPER = dict(K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0, K_Rd=10.0)
+
+
+def _A(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR):
+    """The coupled model's A (model.md §1), written out here rather than imported."""
+    return np.array([[0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, 1.0],
+                     [-K_Rp - K_Rf * K_HR, -K_Rf * K_HR, -K_Rd, 0.0],
+                     [-K_Hf * K_HR, -K_Hp - K_Hf * K_HR, 0.0, -K_Hd]])
+
+
+def _abscissa(K_Rp, K_Rf):
+    return np.linalg.eigvals(_A(K_Rp, K_Rf, **PAPER)).real.max()
+
+
+def _det_S(K_Rp, K_Rf):
+    p = PAPER
+    return (K_Rp + K_Rf * p["K_HR"]) * (p["K_Hp"] + p["K_Hf"] * p["K_HR"]) \
+        - K_Rf * p["K_HR"] * p["K_Hf"] * p["K_HR"]
+
+
+def _number(text, label):
+    """The number printed right after `label` (a percentage as a fraction)."""
+    m = re.search(re.escape(label) + r"\s*(-?\d+(?:\.\d+)?(?:e-?\d+)?)(%?)", text)
+    assert m, f"{label!r} not printed; output was:\n{text}"
+    return float(m.group(1)) / (100.0 if m.group(2) else 1.0)
+
+
+def check_01(text):
+    # The reduced zhao2023-fig4 grid of the notebook: 41 x 61 over [0, 10] x [-5, 10].
+    kp, kf = np.linspace(0.0, 10.0, 41), np.linspace(-5.0, 10.0, 61)
+    sa = np.array([[_abscissa(a, b) for b in kf] for a in kp])
+    det = np.array([[_det_S(a, b) for b in kf] for a in kp])
+    stable = sa < -1e-9  # a zero eigenvalue (K_Rp = K_Rf = 0) is not stable
+    half_step = 0.0005 + 1e-9  # the notebook prints fractions to 0.1 %
+    assert abs(_number(text, "exactly stable:") - stable.mean()) <= half_step
+    assert abs(_number(text, "paper criterion stable:") - (det > 0).mean()) <= half_step
+    flutter = (~stable & (det > 0)).mean()
+    assert flutter > 0.01  # the map shows the paper's criterion wrong somewhere
+    assert abs(_number(text, "flutter (criterion wrong):") - flutter) <= half_step
+    # The column at K_Rp = 8: first exactly stable K_Rf, first with det S > 0.
+    j = int(np.argmin(abs(kp - 8.0)))
+    exact = kf[np.argmax(stable[j])]
+    criterion = kf[np.argmax(det[j] > 0)]
+    assert f"exactly stable for K_Rf >= {exact:.2f}, criterion for K_Rf >= {criterion:.2f}" \
+        in text
+    assert "analyze() and the stored sweep agree" in text
+
+
+def check_02(text):
+    assert re.search(r"^certified decay rate \d", text, re.M), text
+    theta_c = math.pi - math.atan(10.0 * 30.0 / (10.0 + 10.0 * 30.0))  # Z23 eq. 27
+    assert abs(_number(text, "paper θ_c =") - theta_c) < 5e-5 + 1e-12
+    th = np.linspace(math.pi / 2, math.pi, 2001)
+    unstable = [_abscissa(10 * math.sin(t), 10 * math.cos(t)) >= 0 for t in th]
+    assert abs(_number(text, "exact limit ≈") - th[int(np.argmax(unstable))]) < 5e-5 + 1e-12
+    assert re.search(r"\[π/2, 1\.75\]: certified\s+\[1\.75, 2\.0\]: not_certified", text)
+
+
+def check_03(text):
+    # The sine push of J14 (hrcmap's 10 N, 10 s) against the 4.475 N threshold: every
+    # push that lasts longer than the rise and ends before the run does is 4 transitions.
+    dt = 1e-3
+    t = np.arange(20001) * dt
+    above = np.abs(10.0 * np.sin(2 * np.pi * t / 10.0)) >= 4.475
+    pushes = int(np.sum(above[1:] & ~above[:-1]) + above[0])
+    assert t[np.flatnonzero(above)[-1]] + 0.3 < t[-1]  # the last fall completes
+    assert _number(text, "phase changes on the clean push:") == 4 * pushes
+    assert _number(text, "cruise speed reached:") == pytest.approx(0.2, abs=1e-12)
+    assert re.search(r"hysteresis 0\.00 N: +\d", text)
+
+
+CHECKS = {"01": check_01, "02": check_02, "03": check_03}
+
 
 def test_there_are_three_notebooks():
-    assert [p.name[:2] for p in NOTEBOOKS] == ["01", "02", "03"]
+    assert [p.name[:2] for p in NOTEBOOKS] == sorted(CHECKS)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs(path, tmp_path):
+def test_notebook_runs_and_prints_the_right_numbers(path, tmp_path):
     nb = nbformat.read(path, as_version=4)
     # First cell: prove the kernel is this interpreter (jupyter_client runs a kernelspec
     # whose argv starts with "python" with sys.executable).
     nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.prefix)"))
-    client = NotebookClient(nb, timeout=120, kernel_name="python3",
+    client = NotebookClient(nb, timeout=600, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
-    t0 = time.perf_counter()
     client.execute()
-    wall = time.perf_counter() - t0
     first = nb.cells[0].outputs[0]["text"].strip()
     assert first == sys.prefix  # the venv's prefix, not the base interpreter's
+    text = []
     for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        assert cell.execution_count is not None  # every cell ran
         for out in cell.get("outputs", []):
             assert out.get("output_type") != "error", out
-    assert wall < 60, f"{path.name} took {wall:.0f} s"
+            if out.get("output_type") == "stream":
+                text.append(out["text"])
+            elif "text/plain" in out.get("data", {}):
+                text.append(out["data"]["text/plain"] + "\n")
+        # Every cell of these notebooks shows something (a print or a value).
+        assert cell.get("outputs"), cell.source
+    CHECKS[path.name[:2]]("".join(text))

@@ -55,7 +55,7 @@ def check_01(text):
     assert abs(_number(text, "paper criterion stable:") - (det > 0).mean()) <= half_step
     flutter = (~stable & (det > 0)).mean()
     assert flutter > 0.01  # the map shows the paper's criterion wrong somewhere
-    assert abs(_number(text, "flutter (criterion wrong):") - flutter) <= half_step
+    assert abs(_number(text, "(criterion wrong):") - flutter) <= half_step
     # The column at K_Rp = 8: first exactly stable K_Rf, first with det S > 0.
     j = int(np.argmin(abs(kp - 8.0)))
     exact = kf[np.argmax(stable[j])]

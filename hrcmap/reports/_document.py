@@ -707,11 +707,11 @@ def run_document(run_dir: str | Path) -> Document:
         figs = [stability_figure(ds)]
         figs.append(variable_figure(ds, "spectral_abscissa"))
         sections.append(Section("Stability", [
+            ("Sign convention", EQ26_CONVENTION),
             ("", "The exact verdict (all eigenvalues of A in the open left half-plane) "
                  "against the paper's criterion det S > 0 (Z23 eq. 26). The criterion is "
                  "necessary, not sufficient: where it says stable and the exact test does "
-                 "not, the coupled system loses stability by oscillation (flutter). "
-                 + EQ26_CONVENTION)],
+                 "not, the coupled system loses stability by oscillation (flutter).")],
             figs))
         if dims == ["theta_mod"]:
             fixed = {**_defaults(), **_fixed(ds)}

@@ -36,11 +36,6 @@ __all__ = [
 
 MODE_LABELS = {1: "I", 2: "II", 3: "III", 4: "IV"}
 
-#: Said wherever a report shows the paper's criterion: it is not the paper's literal sign.
-EQ26_CONVENTION = ("Z23 eq. 26 (and θ_c of eq. 27) is shown in hrcmap's sign convention, "
-                   "F = −K_HR (x_R + x_H), i.e. with the paper's K_HR read as −K_HR "
-                   "(docs/model.md §1.3).")
-
 #: Colours of the boundary classes of ``boundary`` (0 stable, 1 divergence, 2 flutter).
 _CLASS_COLORS = ("#cfe8cf", "#d9d9d9", "#f4a259")
 _CLASS_NAMES = ("exactly stable", "divergent (det S <= 0)",
@@ -280,6 +275,12 @@ def _finish_plane(ax, ds, x, y, handles, plt, modes: bool = True):
 # ----------------------------------------------------------------------------- maps
 
 
+#: Said wherever a report shows the paper's criterion: it is not the paper's literal sign.
+EQ26_CONVENTION = ("Z23 eq. 26 (and θ_c of eq. 27) is shown in hrcmap's sign convention, "
+                   "F = −K_HR (x_R + x_H), i.e. with the paper's K_HR read as −K_HR "
+                   "(docs/model.md §1.3).")
+
+
 def stability_figure(ds, key: str = "stability_map", title: str | None = None,
                      caption_prefix: str = "") -> ReportFigure:
     """Stability map: exact verdict by boundary class, with the exact boundary, the paper's
@@ -353,10 +354,10 @@ def stability_figure(ds, key: str = "stability_map", title: str | None = None,
                f"half-plane, Routh–Hurwitz) on a {shape}; colour gives the class "
                f"(stable, divergent, flutter). Solid black: exact boundary; dashed red: the "
                f"paper's criterion det S = 0 (Z23 eq. 26); orange cells ({flutter:.1%} of "
-               f"the grid) are flutter, where the criterion is wrong. {EQ26_CONVENTION}"
+               f"the grid) are flutter, where the criterion is wrong."
                + (" Dash-dotted blue: boundary of the LMI-certified region."
                   if "certified" in ds else "")
-               + f" Parameters: {params}.")
+               + f" {EQ26_CONVENTION} Parameters: {params}.")
     return ReportFigure(key, title, caption, fig, data)
 
 

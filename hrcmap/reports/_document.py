@@ -46,6 +46,7 @@ import numpy as np
 from .._errors import InputError
 from .._io import atomic_path, write_text_atomic
 from ._figures import (
+    EQ26_CONVENTION,
     ReportFigure,
     certified_figure,
     force_figure,
@@ -711,6 +712,7 @@ def run_document(run_dir: str | Path) -> Document:
         figs = [stability_figure(ds)]
         figs.append(variable_figure(ds, "spectral_abscissa"))
         sections.append(Section("Stability", [
+            ("Sign convention", EQ26_CONVENTION),
             ("", "The exact verdict (all eigenvalues of A in the open left half-plane) "
                  "against the paper's criterion det S > 0 (Z23 eq. 26). The criterion is "
                  "necessary, not sufficient: where it says stable and the exact test does "

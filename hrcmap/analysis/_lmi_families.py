@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import InputError, suggest
+from .._errors import InputError, suggest, toml_key
 from ..sim._coupled import check_environment
 from ..sim._params import PARAMETERS, POLAR, validate_values
 from ._lmi import (
@@ -94,6 +94,10 @@ def _is_interval(v) -> bool:
 
 
 def _number(v, field: str) -> float:
+    if isinstance(v, str):  # "pi/2": the sweep config's number expressions
+        from ..sweeps._config import number_value
+
+        return number_value(v, field)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(field, f"expected a number, got {v!r}")
     if not math.isfinite(float(v)):
@@ -136,7 +140,7 @@ def _split_model(model: Mapping[str, Any]):
 
 
 def _parse_family(name: str, spec: Mapping[str, Any], base, switch, env) -> Family:
-    field = f"certify.{name}"
+    field = f"certify.{toml_key(name)}"
     if not isinstance(spec, Mapping):
         raise InputError(field, "each family is a table [certify.NAME] with a kind")
     spec = dict(spec)

@@ -27,6 +27,9 @@ def _load_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
+    except UnicodeDecodeError as exc:
+        raise InputError("SOURCE", f"{path} is not UTF-8 text (byte {exc.start}); save the "
+                                   "TOML file as UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError("SOURCE", f"{path} is not valid TOML: {exc}") from None
     except OSError as exc:

@@ -76,9 +76,11 @@ class ReportFigure:
 
 def run_fixed_values(ds) -> dict[str, Any]:
     """The ``[model]`` values of the run's stored config (empty if there is none)."""
+    from ..sweeps._config import resolve_numbers  # "pi/2" in [model] is a number
+
     text = ds.attrs.get("config_toml", "")
     try:
-        return dict(tomllib.loads(text).get("model", {})) if text else {}
+        return dict(resolve_numbers(tomllib.loads(text)).get("model", {})) if text else {}
     except tomllib.TOMLDecodeError:
         return {}
 

@@ -20,34 +20,58 @@ Format::
     integrator = "auto"     # "auto" | "exact" | "rk4"
 
 Sweeping ``K_nor`` or ``theta_mod`` derives K_Rp and K_Rf per point (Z23 eq. 6).
+
+A number in ``[model]`` or in a sweep's ``start``/``stop``/``values`` may also be written as
+a string expression of numbers, ``pi``, ``+ - * /`` and parentheses (``"pi"``, ``"pi/2"``,
+``"3*pi/4"``, ``"-pi/6"``); it is evaluated by :func:`number_value` (a whitelist over the
+``ast`` tree, never ``eval``). The stored config and its hash keep the string as written.
+
+An optional ``[certify.NAME]`` table per family (coupled kind only) is checked here with
+the parser of ``hrcmap certify`` (:func:`hrcmap.analysis._lmi_families.parse_config`), so
+a bad family fails before a sweep writes anything. Keys that are not bare TOML words are
+quoted, ``[certify."mode I"]``; :func:`to_toml` (``tomli_w``) writes them back so that the
+stored config reads back to the same document.
+
+:func:`estimate_store_bytes` and :func:`check_store_size` size a run's store before it is
+created (above :data:`STORE_LIMIT_BYTES` needs ``--allow-large``; never above the free
+space of the target filesystem).
 """
 
 from __future__ import annotations
 
+import ast
 import copy
 import dataclasses
 import hashlib
 import json
 import math
+import shutil
 import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 
-from .._errors import InputError, suggest
+from .._errors import InputError, suggest, toml_key
 from ..sim._params import ENVIRONMENTS
 from ..sim._scenarios import SCENARIOS
 from ..sim._simulate import INTEGRATORS, step_count
 
 __all__ = ["SweepConfig", "load_config", "parse_config", "EXAMPLES", "example_text",
-           "apply_set", "to_toml"]
+           "apply_set", "to_toml", "number_value", "resolve_numbers", "estimate_store_bytes",
+           "check_store_size", "STORE_LIMIT_BYTES", "MAX_AXIS_POINTS"]
 
 _TOP = ("model", "sweep", "simulate", "certify")
 _MODEL_META = ("kind", "environment")
 _SIM_KEYS = ("duration", "dt", "scenario", "integrator", "decimate")
 _SWEEP_KEYS = ("start", "stop", "num", "values", "log")
+#: A store estimated above this many bytes (uncompressed) needs ``--allow-large``.
+STORE_LIMIT_BYTES = 2 * 10**9
+#: At most this many points on one axis: its coordinates (8 B each) are built in memory.
+MAX_AXIS_POINTS = 10**9
+_EXPR_MAX_CHARS = 200
 EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8", "jlassi2014-chatter",
             "jlassi2014-lqr")
 
@@ -92,37 +116,106 @@ class SweepConfig:
         return hashlib.sha256(canon.encode()).hexdigest()
 
 
+def _f(*parts) -> str:
+    """A config key as the user writes it (``sweep.K_Rp.num``, ``certify."mode I"``)."""
+    return ".".join(toml_key(p) for p in parts)
+
+
+_BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
+           ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
+
+
+def _eval_node(node: ast.AST) -> float:
+    # A whitelist: anything else (names but pi, calls, attributes, **) is refused.
+    if isinstance(node, ast.Expression):
+        return _eval_node(node.body)
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.UAdd | ast.USub):
+        v = _eval_node(node.operand)
+        return -v if isinstance(node.op, ast.USub) else v
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+        return _BINOPS[type(node.op)](_eval_node(node.left), _eval_node(node.right))
+    raise ValueError(type(node).__name__)
+
+
+def number_value(value: Any, field: str) -> float:
+    """A finite number from a config value: a TOML number or a string expression of
+    numbers, ``pi``, ``+ - * /`` and parentheses (``"pi/2"``, ``"-3*pi/4"``).
+
+    The expression is parsed with :mod:`ast` and evaluated over a whitelist of node types;
+    nothing is ever passed to ``eval``.
+
+    **Arguments:**
+
+    - `value`: the value as parsed from TOML.
+    - `field`: the config key, for the error (e.g. ``"sweep.theta_mod.stop"``).
+
+    **Returns:** the value as a float. **Raises:** :class:`InputError` naming `field` for
+    anything else, a malformed expression, a division by zero or a non-finite result.
+    """
+    if isinstance(value, str):
+        text = value.strip()
+        if not text or len(text) > _EXPR_MAX_CHARS:
+            raise InputError(field, f"must be a number or an expression such as \"pi/2\" (at "
+                                    f"most {_EXPR_MAX_CHARS} characters), got {value!r}")
+        try:
+            result = _eval_node(ast.parse(text, mode="eval"))
+        except ZeroDivisionError:
+            raise InputError(field, f"{value!r} divides by zero") from None
+        except (SyntaxError, ValueError, OverflowError, RecursionError, MemoryError):
+            raise InputError(field, f"must be a number or an expression of numbers, pi, "
+                                    f"+ - * / and parentheses (e.g. \"3*pi/4\"), got "
+                                    f"{value!r}") from None
+        if not math.isfinite(result):
+            raise InputError(field, f"{value!r} is not finite")
+        return result
+    return _num(value, field)
+
+
 def _num(value, field: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(field, f"must be a number, got {value!r}")
+    try:
+        value = float(value)
+    except OverflowError:  # a TOML integer beyond float range
+        raise InputError(field, "is too large for a float64") from None
     if not math.isfinite(value):
         raise InputError(field, "must be finite (got a NaN or infinity)")
-    return float(value)
+    return value
 
 
 def _axis(name: str, spec: Any) -> np.ndarray:
-    field = f"sweep.{name}"
+    field = _f("sweep", name)
     if not isinstance(spec, dict):
         raise InputError(field, "must be a table with start/stop/num or values")
     for key in spec:
         if key not in _SWEEP_KEYS:
-            raise InputError(f"{field}.{key}", "unknown key" + suggest(key, _SWEEP_KEYS))
+            raise InputError(_f("sweep", name, key), "unknown key" + suggest(key, _SWEEP_KEYS))
     if "values" in spec:
         if any(k in spec for k in ("start", "stop", "num", "log")):
             raise InputError(field, "give either values or start/stop/num, not both")
         vals = spec["values"]
         if not isinstance(vals, list) or not vals:
             raise InputError(f"{field}.values", "must be a non-empty list of numbers")
-        return np.array([_num(v, f"{field}.values") for v in vals], dtype=np.float64)
+        return np.array([number_value(v, f"{field}.values") for v in vals], dtype=np.float64)
     missing = [k for k in ("start", "stop", "num") if k not in spec]
     if missing:
         raise InputError(f"{field}.{missing[0]}", "is required (or give values = [...])")
-    start, stop = _num(spec["start"], f"{field}.start"), _num(spec["stop"], f"{field}.stop")
+    start = number_value(spec["start"], f"{field}.start")
+    stop = number_value(spec["stop"], f"{field}.stop")
     num = spec["num"]
     if isinstance(num, bool) or not isinstance(num, int):
         raise InputError(f"{field}.num", f"must be a whole number, got {num!r}")
     if num < 1:
         raise InputError(f"{field}.num", f"must be at least 1, got {num}")
+    if num > MAX_AXIS_POINTS:
+        # Checked before np.linspace allocates num float64 coordinates.
+        raise InputError(f"{field}.num", f"{num} points on one axis are more than the "
+                                         f"{MAX_AXIS_POINTS:,} whose coordinates fit in "
+                                         "memory; choose a smaller num")
     log = spec.get("log", False)
     if not isinstance(log, bool):
         raise InputError(f"{field}.log", "must be true or false")
@@ -140,8 +233,37 @@ def _axis(name: str, spec: Any) -> np.ndarray:
     return grid
 
 
+def _check_types(node: Any, path: tuple[str, ...]) -> None:
+    """Refuse what TOML can hold but a config never uses (dates, times; arrays of tables
+    where a table is expected are refused by the table checks), so that the stored config
+    can be written, hashed and read back."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_types(v, (*path, k))
+    elif isinstance(node, list | tuple):
+        for v in node:
+            _check_types(v, path)
+    elif not isinstance(node, str | bool | int | float):
+        raise InputError(_f(*path), f"a {type(node).__name__} is not a config value; give a "
+                                    "number, string, boolean, list or table")
+
+
+def _table(raw: dict[str, Any], key: str) -> dict[str, Any]:
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise InputError(key, f"must be a table [{key}], got {value!r}")
+    return value
+
+
+def _hint(kind: str) -> str:
+    return f"; `hrcmap params --kind {kind}` lists them"
+
+
 def parse_config(raw: dict[str, Any]) -> SweepConfig:
     """Validate a parsed TOML document. Raises :class:`InputError` on the first problem.
+
+    Every table is checked (``[certify]`` too, with the parser of ``hrcmap certify``)
+    before anything is returned, so nothing is written for a bad config.
 
     **Arguments:**
 
@@ -152,46 +274,70 @@ def parse_config(raw: dict[str, Any]) -> SweepConfig:
 
     **Returns:** the validated :class:`SweepConfig`.
     """
+    if not isinstance(raw, dict):
+        raise InputError("CONFIG", "must be a TOML document of tables")
     raw = copy.deepcopy(raw)
     for key in raw:
         if key not in _TOP:
-            raise InputError(key, "unknown table" + suggest(key, _TOP))
-    model = dict(raw.get("model", {}))
+            raise InputError(_f(key), "unknown table" + suggest(str(key), _TOP))
+    _check_types(raw, ())
+    model = dict(_table(raw, "model"))
+    sweep = _table(raw, "sweep")
     kind = model.pop("kind", "coupled")
     kinds = _kinds()
     if not isinstance(kind, str) or kind not in kinds:
-        raise InputError("model.kind", f"unknown kind '{kind}'" + suggest(str(kind), kinds)
+        raise InputError("model.kind", f"unknown kind {kind!r}" + suggest(str(kind), kinds)
                          + f"; choose one of {', '.join(kinds)}")
     kspec = kinds[kind]
     environment = model.pop("environment", "none")
-    if kind == "coupled" and environment not in ENVIRONMENTS:
-        raise InputError("model.environment", f"unknown environment '{environment}'"
-                         + suggest(str(environment), ENVIRONMENTS))
+    envs = ENVIRONMENTS if kind == "coupled" else ("none",)
+    if not isinstance(environment, str) or environment not in envs:
+        if kind != "coupled":
+            raise InputError("model.environment", f"kind '{kind}' has no environment (got "
+                                                  f"{environment!r}); remove it or give \"none\"")
+        raise InputError("model.environment", f"unknown environment {environment!r}"
+                         + suggest(str(environment), envs) + f"; choose one of {', '.join(envs)}")
     fixed = {}
     for name, value in model.items():
         if name not in kspec.parameters:
-            raise InputError(f"model.{name}", "unknown parameter"
+            raise InputError(_f("model", name), "unknown parameter"
                              + suggest(name, list(kspec.parameters) + list(_MODEL_META))
-                             + "; `hrcmap params` lists them")
-        fixed[name] = _num(value, f"model.{name}")
-    sweep = raw.get("sweep", {})
-    if not isinstance(sweep, dict) or not sweep:
+                             + _hint(kind))
+        fixed[name] = number_value(value, _f("model", name))
+    if not sweep:
         raise InputError("sweep", "needs at least one swept parameter, e.g. [sweep.K_Rp]")
     axes = {}
     for name, spec in sweep.items():
         if name not in kspec.parameters:
-            raise InputError(f"sweep.{name}", "unknown parameter"
-                             + suggest(name, kspec.parameters))
+            raise InputError(_f("sweep", name), "unknown parameter"
+                             + suggest(name, kspec.parameters) + _hint(kind))
         if name in fixed:
-            raise InputError(f"sweep.{name}", "is also fixed in [model]; remove one of them")
+            raise InputError(_f("sweep", name), "is also fixed in [model]; remove one of them")
         axes[name] = _axis(name, spec)
     kspec.validate(fixed, axes)
     sim = raw.get("simulate")
     if sim is not None:
         sim = (_simulate_table(sim, kind) if kspec.options is None
                else _module_options(kspec.check_options(sim), kind))
+    if "certify" in raw:
+        _certify_table(raw["certify"], kind, environment, fixed)
     return SweepConfig(kind=kind, environment=str(environment), fixed=fixed, axes=axes,
                        simulate=sim, raw=raw)
+
+
+def _certify_table(certify: Any, kind: str, environment: str, fixed: dict) -> None:
+    """Check a sweep config's [certify] families as ``hrcmap certify CONFIG`` will (the
+    same parser; nothing is computed)."""
+    if kind != "coupled":
+        raise InputError("certify", f"certificates exist for the coupled model only; remove "
+                                    f"[certify] for kind '{kind}'")
+    if not isinstance(certify, dict):
+        raise InputError("certify", f"must be a table of [certify.NAME] families, got "
+                                    f"{certify!r}")
+    from ..analysis._lmi_families import parse_config as parse_families
+
+    # [model] numbers as evaluated above ("pi/2" is a number by now).
+    parse_families({"model": {"environment": environment, **fixed}, "certify": certify})
 
 
 def _module_options(sim: dict[str, Any], kind: str) -> dict[str, Any]:
@@ -210,7 +356,7 @@ def _simulate_table(sim: Any, kind: str) -> dict[str, Any]:
         raise InputError("simulate", "must be a table")
     for key in sim:
         if key not in _SIM_KEYS:
-            raise InputError(f"simulate.{key}", "unknown key" + suggest(key, _SIM_KEYS))
+            raise InputError(_f("simulate", key), "unknown key" + suggest(key, _SIM_KEYS))
     out = {"duration": 10.0, "dt": 1e-3, "scenario": "step", "integrator": "auto",
            "decimate": None}
     out.update(sim)
@@ -242,13 +388,18 @@ def load_config(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> Swe
       (default: none).
 
     **Returns:** the validated :class:`SweepConfig`. **Raises:** :class:`InputError` if
-    the file is missing, is not valid TOML, or fails validation.
+    the file is missing, unreadable, not UTF-8, not valid TOML, or fails validation.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError("CONFIG", f"no such file: {path}")
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise InputError("CONFIG", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError("CONFIG", f"{path} is not UTF-8 text (byte {exc.start}); save the "
+                                   "TOML file as UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError("CONFIG", f"{path} is not valid TOML: {exc}") from None
     return parse_config(apply_set(raw, sets))
@@ -270,9 +421,27 @@ def example_text(name: str) -> str:
     return resources.files("hrcmap.examples").joinpath(f"{name}.toml").read_text()
 
 
+
+
+def _set_path(name: str) -> list[str]:
+    """The parts of a ``--set`` NAME, read as a dotted TOML key (``certify."mode I".kind``)."""
+    try:
+        doc = tomllib.loads(f"{name} = 0")
+    except tomllib.TOMLDecodeError:
+        raise InputError("--set", f"{name!r} is not a key; quote parts that are not bare "
+                                  "words, e.g. certify.\"mode I\".kind=...") from None
+    parts = []
+    while isinstance(doc, dict):
+        (key, doc), = doc.items()
+        parts.append(key)
+    return parts
+
+
 def apply_set(raw: dict[str, Any], sets) -> dict[str, Any]:
-    """Apply ``NAME=VALUE`` overrides. NAME is ``table.key`` (``sweep.K_Rp.num``) or a bare
-    parameter name, which means ``model.NAME`` and un-sweeps it if it was swept.
+    """Apply ``NAME=VALUE`` overrides. NAME is a dotted TOML key ``table.key``
+    (``sweep.K_Rp.num``, ``certify."mode I".kind``), a bare table name (``certify=...``
+    replaces the whole table), or a bare parameter name, which means ``model.NAME`` and
+    un-sweeps it if it was swept.
 
     A bare ``[simulate]`` key (``dt``, ``duration``, ...) means ``simulate.NAME``. VALUE
     is read as a TOML value; a bare word that is not valid TOML is taken as a string.
@@ -287,54 +456,133 @@ def apply_set(raw: dict[str, Any], sets) -> dict[str, Any]:
     raw = copy.deepcopy(raw)
     for item in sets:
         if "=" not in item:
-            raise InputError("--set", f"'{item}' is not NAME=VALUE")
+            raise InputError("--set", f"{item!r} is not NAME=VALUE")
         name, text = item.split("=", 1)
         try:
             value = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:
             value = text  # a bare word: a string such as scenario=fig6_safety
-        parts = name.strip().split(".")
-        if len(parts) == 1 or parts[0] not in _TOP:
-            parts = ["model", *parts] if parts[0] not in _SIM_KEYS else ["simulate", *parts]
-        if parts[0] == "model" and len(parts) == 2:
-            raw.get("sweep", {}).pop(parts[1], None)
+        parts = _set_path(name.strip())
+        if len(parts) > 1 or parts[0] not in _TOP:
+            if parts[0] not in _TOP:
+                parts = ["model", *parts] if parts[0] not in _SIM_KEYS else ["simulate", *parts]
+            if parts[0] == "model" and len(parts) == 2 and isinstance(raw.get("sweep"), dict):
+                raw["sweep"].pop(parts[1], None)
         node = raw
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise InputError(f"--set {name}", "does not name a table entry")
+                raise InputError(f"--set {_f(*parts)}", "does not name a table entry")
         node[parts[-1]] = value
     return raw
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v) if isinstance(v, int) or math.isfinite(v) else "nan"
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(type(v))
-
-
 def to_toml(raw: dict[str, Any]) -> str:
-    """Serialise a config (tables of scalars, one level of sub-tables) as TOML."""
-    lines: list[str] = []
+    """Serialise a config as TOML that reads back to the same document (``tomli_w``:
+    keys that are not bare words are quoted, strings escaped).
 
-    def table(name, body):
-        scalars = {k: v for k, v in body.items() if not isinstance(v, dict)}
-        subs = {k: v for k, v in body.items() if isinstance(v, dict)}
-        if scalars or not subs:
-            lines.append(f"[{name}]")
-            lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
-            lines.append("")
-        for k, v in subs.items():
-            table(f"{name}.{k}", v)
+    **Arguments:**
 
-    for key in _TOP:
-        if key in raw:
-            table(key, raw[key])
-    return "\n".join(lines)
+    - `raw`: the config document (as :attr:`SweepConfig.raw`: tables of numbers, strings,
+      booleans, lists and sub-tables).
 
+    **Returns:** the TOML text; ``tomllib.loads(to_toml(raw)) == raw``.
+    """
+    ordered = {k: raw[k] for k in _TOP if k in raw}
+    ordered.update({k: v for k, v in raw.items() if k not in ordered})
+    return tomli_w.dumps(ordered)
+
+
+def resolve_numbers(raw: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a config document with its number expressions (``"pi/2"`` in ``[model]``
+    and in a sweep's start/stop/values) replaced by their values, for code that reads a
+    stored config's numbers directly.
+
+    **Arguments:**
+
+    - `raw`: a config document (e.g. ``tomllib.loads(ds.attrs["config_toml"])``).
+
+    **Returns:** the copy; a string that is not a valid expression is left as it is.
+    """
+    out = copy.deepcopy(raw)
+
+    def resolve(v):
+        if not isinstance(v, str):
+            return v
+        try:
+            return number_value(v, "")
+        except InputError:
+            return v
+
+    model = out.get("model")
+    if isinstance(model, dict):
+        for k, v in model.items():
+            if k not in _MODEL_META:
+                model[k] = resolve(v)
+    sweep = out.get("sweep")
+    if isinstance(sweep, dict):
+        for spec in sweep.values():
+            if isinstance(spec, dict):
+                for k in ("start", "stop"):
+                    if k in spec:
+                        spec[k] = resolve(spec[k])
+                if isinstance(spec.get("values"), list):
+                    spec["values"] = [resolve(v) for v in spec["values"]]
+    return out
+
+
+def _human(n: int | float) -> str:
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.3g} {unit}"
+    return f"{int(n)} B"
+
+
+def estimate_store_bytes(cfg: SweepConfig) -> int:
+    """Uncompressed size of a run's store: grid points times the summed item sizes of the
+    kind's output variables, plus the coordinates (float64 per axis value). Exact integer
+    arithmetic, so a 10^10-point grid does not overflow.
+
+    **Arguments:**
+
+    - `cfg`: the validated config.
+
+    **Returns:** the estimate in bytes (an upper bound before compression).
+    """
+    variables = _kinds()[cfg.kind].variables(cfg)
+    per_point = sum(np.dtype(dtype).itemsize for dtype, _unit, _doc in variables.values())
+    points = math.prod(int(n) for n in cfg.shape)
+    coords = 8 * sum(int(n) for n in cfg.shape)
+    return points * per_point + coords
+
+
+def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -> int:
+    """Refuse a store that would not fit: above the free space of the filesystem holding
+    `out_dir` (or its nearest existing parent) always, above :data:`STORE_LIMIT_BYTES`
+    unless `allow_large`. Creates nothing.
+
+    **Arguments:**
+
+    - `cfg`: the validated config.
+    - `out_dir`: the run directory (it need not exist yet).
+    - `allow_large`: the ``--allow-large`` flag: lift the :data:`STORE_LIMIT_BYTES` limit.
+
+    **Returns:** the estimate in bytes (:func:`estimate_store_bytes`). **Raises:**
+    :class:`InputError` on field ``--out`` (no room) or ``--allow-large`` (over the limit).
+    """
+    est = estimate_store_bytes(cfg)
+    what = (f"{' x '.join(map(str, cfg.shape))} = {math.prod(cfg.shape)} points need about "
+            f"{_human(est)} (uncompressed estimate)")
+    parent = Path(out_dir).absolute()
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    free = shutil.disk_usage(parent).free
+    if est > free:
+        raise InputError("--out", f"{what}, more than the {_human(free)} free on the "
+                                  f"filesystem of {parent}; choose a smaller grid or another "
+                                  "--out")
+    if est > STORE_LIMIT_BYTES and not allow_large:
+        raise InputError("--allow-large", f"{what}, above the {_human(STORE_LIMIT_BYTES)} "
+                                          "limit; pass --allow-large to write it anyway, or "
+                                          "choose a smaller grid")
+    return est

@@ -58,7 +58,7 @@ def _dtype(name: str) -> str:
 def _coupled_validate(fixed: dict, axes: dict) -> None:
     validate_values(fixed, prefix="model")
     for name, values in axes.items():
-        validate_values({name: values}, prefix=f"sweep.{name}")
+        validate_values({name: values}, prefix="sweep")
     names = set(fixed) | set(axes)
     polar = names & set(POLAR)
     cart = names & {"K_Rp", "K_Rf"}

@@ -137,7 +137,10 @@ def load_run(run_dir) -> tuple:
         raise InputError("RUN_DIR", f"{run_dir} is not complete; finish it with "
                                     "`hrcmap sweep ... --resume` first")
     ds = xr.open_zarr(store, consolidated=False)
-    cfg = tomllib.loads(ds.attrs.get("config_toml", "")) if ds.attrs.get("config_toml") else {}
+    from ..sweeps._config import resolve_numbers  # "pi/2" in [model] is a number
+
+    cfg = resolve_numbers(tomllib.loads(ds.attrs["config_toml"])) \
+        if ds.attrs.get("config_toml") else {}
     model = cfg.get("model", {})
     fixed = {}
     for k, v in model.items():

@@ -28,6 +28,11 @@ def base(tmp_path_factory):
     (b / "cfg.toml").write_text("[model]\nK_Hd = 50.0\n\n[sweep.K_Rp]\nstart = 0.0\n"
                                 "stop = 10.0\nnum = 3\n")
     (b / "empty.toml").write_text("")
+    (b / "latin1.toml").write_bytes("[model]\nK_Hd = 50.0 # \u00e9\n".encode("latin-1"))
+    (b / "top.toml").write_text("model = [1]\n\n[sweep.K_Rp]\nvalues = [1.0]\n")
+    (b / "newline.toml").write_text('[model]\n"a\\nb" = 1.0\n\n[sweep.K_Rp]\nvalues = [1.0]\n')
+    (b / "fam.toml").write_text("[model]\nK_Hd = 50.0\n\n[sweep.K_Rp]\nvalues = [1.0]\n\n"
+                                "[[certify.fam]]\nkind = \"region\"\n")
     (b / "afile").write_text("x")
     (b / "notrun").mkdir()
     (b / "nan.csv").write_text("t,Fx\n0,1\n0.001,nan\n0.002,3\n")
@@ -51,6 +56,33 @@ CASES = [
      "sweep.K_Rp.num"),
     (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "model.kind=[1]"], "model.kind"),
     (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "noequals"], "--set"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "a b=1"], "--set"),
+    # sweep: config files and tables of the wrong type (issues #9, #10)
+    (["sweep", "@/latin1.toml", "--out", "@/new"], "CONFIG"),
+    (["sweep", "@/top.toml", "--out", "@/new"], "model"),
+    (["sweep", "@/fam.toml", "--out", "@/new"], "certify.fam"),
+    (["sweep", "@/newline.toml", "--out", "@/new"], 'model."a\\nb"'),
+    *[(["sweep", "@/cfg.toml", "--out", "@/new", "--set", f"{table}={value}"], table)
+      for table in ("model", "sweep", "simulate", "certify") for value in ("[1]", '"x"', "3")],
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "certify.when=1979-05-27"],
+     "certify.when"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "certify.fam.kind=region",
+      "--set", "certify.fam.when=1979-05-27"], "certify.fam.when"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", 'certify.fam=[{kind="region"}]'],
+     "certify.fam"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", 'certify."mode I".kind=bogus'],
+     'certify."mode I".kind'),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", '"a\\nb"=1'], 'model."a\\nb"'),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "sweep.theta_mod.values=[9]"],
+     "sweep.theta_mod"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", 'sweep.K_Rp.stop="pi**2"'],
+     "sweep.K_Rp.stop"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", 'K_Hd="1/0"'], "model.K_Hd"),
+    (["sweep", "@/cfg.toml", "--out", "@/new", "--set", "sweep.K_Rp.num=2000000000"],
+     "sweep.K_Rp.num"),
+    ([*CHATTER, "--set", "environment=bogus"], "model.environment"),
+    ([*LQR, "--set", "environment=wall"], "model.environment"),
+    ([*CHATTER, "--set", "certify.f.kind=region"], "certify"),
     ([*FIG4, "--set", "simulate.scenario=[1]"], "simulate.scenario"),
     ([*FIG4, "--set", "simulate.scenario=bogus"], "simulate.scenario"),
     ([*FIG4, "--set", "simulate.dt=0"], "simulate.dt"),
@@ -93,6 +125,7 @@ CASES = [
     (["certify", "@/run", "--law", "bogus"], "--law"),
     (["certify", "@/run", "--out", "@/new"], "--out"),
     (["certify", "@/empty.toml", "--out", "@/new"], "certify"),
+    (["certify", "@/latin1.toml", "--out", "@/new"], "SOURCE"),
     (["certify", "--example", "bogus", "--out", "@/new"], "--example"),
     (["certify", "--example", "zhao2023-modes", "--out", "@/afile"], "--out"),
     # validate (all refused before any MuJoCo run)
@@ -120,6 +153,7 @@ CASES = [
     (["reproduce", "jlassi2014", "--out", "@/new", "--quick", "--format", ""], "--format"),
     (["demo", "--out", "@/afile"], "--out"),
     (["params", "extra"], "params"),
+    (["params", "--kind", "bogus"], "--kind"),
     # penducobot
     (["penducobot", "lqr", "--Q", "1,2,3"], "--Q"),
     (["penducobot", "lqr", "--Q", "nan,1,1,1"], "Q"),

@@ -283,3 +283,46 @@ def test_params_lists_each_kind_and_the_hint_points_there(kind):
         parse_config({"model": {"kind": kind, "bogus_param": 1.0},
                       "sweep": {names[0]: {"values": [KINDS[kind].parameters[names[0]].default]}}})
     assert exc.value.message.endswith(f"`hrcmap params --kind {kind}` lists them")
+
+
+# -- a run stores what it was given, and the run readers see the numbers --------------------
+
+
+def test_run_with_odd_family_and_pi_reads_back(tmp_path):
+    import xarray as xr
+
+    from hrcmap.reports._figures import run_fixed_values
+    from hrcmap.validation._validate import load_run
+
+    (tmp_path / "c.toml").write_text(
+        '[model]\nK_nor = 10.0\ntheta_mod = "pi/3"\n\n[sweep.K_Hd]\nvalues = ["10*pi", 50]\n\n'
+        '[certify."mode I"]\nkind = "region"\nK_nor = 10.0\ntheta_mod = [0.0, 0.1]\n')
+    run = tmp_path / "run"
+    res = CliRunner().invoke(cli, ["sweep", str(tmp_path / "c.toml"), "--out", str(run),
+                                   "--quiet"])
+    assert res.exit_code == 0, res.output
+    ds = xr.open_zarr(run / "sweep.zarr", consolidated=False)
+    stored = tomllib.loads(ds.attrs["config_toml"])
+    assert stored["model"]["theta_mod"] == "pi/3"
+    assert list(stored["certify"]) == ["mode I"]
+    np.testing.assert_array_equal(ds["K_Hd"].values, [10 * math.pi, 50.0])
+    np.testing.assert_allclose(ds["K_Rp"].values, 10 * math.sin(math.pi / 3), rtol=1e-15)
+    assert run_fixed_values(ds)["theta_mod"] == math.pi / 3
+    assert load_run(run)[1]["theta_mod"] == math.pi / 3
+    res = CliRunner().invoke(cli, ["certify", str(run), "--quiet"])
+    assert res.exit_code == 0, res.output
+
+
+def test_certify_config_takes_number_expressions():
+    from hrcmap.analysis._lmi_families import run_config
+
+    def record(k_hd, k_nor):
+        (rec,) = run_config({"model": {"K_Hd": k_hd},
+                             "certify": {"f": {**REGION, "K_nor": k_nor}}})
+        return rec
+
+    a, b = record("25*2", "5+5"), record(50.0, 10.0)
+    # The conic solver's last digits vary from one call to the next (same inputs too).
+    assert a["status"] == b["status"] == "certified"
+    assert a["details"]["decay_bounds"] == b["details"]["decay_bounds"]
+    assert a["decay_rate"] == pytest.approx(b["decay_rate"], rel=1e-9)

@@ -128,7 +128,7 @@ def _split_model(model: Mapping[str, Any]):
         if _is_interval(v):
             raise InputError(f"model.{k}", "[model] holds fixed values; put intervals in a "
                              "[certify.NAME] family")
-        _number(v, f"model.{k}")
+        model[k] = _number(v, f"model.{k}")  # "pi/3" becomes its value
     validate_values(model)
     if any(k in model for k in _POLAR) and any(k in model for k in ("K_Rp", "K_Rf")):
         raise InputError("model.K_Rp", "give either K_Rp/K_Rf or K_nor/theta_mod, not both")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import InputError, suggest
+from .._errors import InputError, suggest, toml_key
 from ..analysis._stability import ANALYSIS_VARIABLES, analyze
 from ..sim._params import (
     MODEL_FIELDS,
@@ -169,12 +169,12 @@ def _module_kind(name: str, module_name: str, positive: set[str], chunk: int,
             raise InputError("simulate", "must be a table")
         for k, v in sim.items():
             if k not in options:
-                raise InputError(f"simulate.{k}", f"unknown option for kind '{name}'"
+                raise InputError(f"simulate.{toml_key(k)}", f"unknown option for kind '{name}'"
                                  + suggest(k, options) + f"; options: {', '.join(options)}")
             if isinstance(options[k], float) and (isinstance(v, bool)
                                                   or not isinstance(v, int | float)
                                                   or not np.isfinite(v) or v <= 0):
-                raise InputError(f"simulate.{k}", "must be a positive finite number")
+                raise InputError(f"simulate.{toml_key(k)}", "must be a positive finite number")
         return {**options, **sim}
 
     def variables(cfg) -> dict[str, tuple[str, str, str]]:

@@ -179,6 +179,11 @@ def test_store_size_limit_and_free_space(tmp_path, monkeypatch):
     with pytest.raises(InputError) as exc:
         check_store_size(cfg, out, allow_large=True)  # the flag does not lift this one
     assert exc.value.field == "--out" and "1 GB free" in exc.value.message
+    assert cfg.size == 10**10
+    big = parse_config(_with(sweep={k: {"start": 1.0, "stop": 2.0, "num": 10**6}
+                                    for k in ("K_Rp", "K_Rf", "K_Rd", "K_Hp")}))
+    assert big.size == 10**24  # not wrapped around int64
+    assert estimate_store_bytes(big) == 10**24 * per_point + 8 * 4 * 10**6
     small = parse_config(BASE)
     assert check_store_size(small, out, allow_large=False) == estimate_store_bytes(small)
     assert estimate_store_bytes(small) < 10**9 < STORE_LIMIT_BYTES

@@ -103,7 +103,7 @@ class SweepConfig:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.shape))
+        return math.prod(self.shape)  # exact: np.prod wraps around int64 on huge grids
 
     @property
     def toml(self) -> str:
@@ -576,8 +576,11 @@ def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -
     parent = Path(out_dir).absolute()
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
-    free = shutil.disk_usage(parent).free
-    if est > free:
+    try:
+        free = shutil.disk_usage(parent).free
+    except OSError:  # cannot tell (e.g. no permission): the limit below still applies
+        free = None
+    if free is not None and est > free:
         raise InputError("--out", f"{what}, more than the {_human(free)} free on the "
                                   f"filesystem of {parent}; choose a smaller grid or another "
                                   "--out")

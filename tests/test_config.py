@@ -269,9 +269,10 @@ def test_set_paths():
     assert raw["certify"] == {"mode I": {"kind": "region"}}
     assert raw["model"]["K_Rp"] == 1 and "K_Rp" not in raw["sweep"]
     assert apply_set(BASE, ["model=[1]"])["model"] == [1]
-    with pytest.raises(InputError) as exc:
-        apply_set(BASE, ["a b=1"])
-    assert exc.value.field == "--set"
+    for bad in ("a b=1", "=1", "K_Hd = 1\nK_Rd=2", "[x]=1"):
+        with pytest.raises(InputError) as exc:
+            apply_set(BASE, [bad])
+        assert exc.value.field == "--set"
 
 
 # -- hrcmap params --kind ------------------------------------------------------------------

@@ -428,12 +428,14 @@ def _set_path(name: str) -> list[str]:
     try:
         doc = tomllib.loads(f"{name} = 0")
     except tomllib.TOMLDecodeError:
-        raise InputError("--set", f"{name!r} is not a key; quote parts that are not bare "
-                                  "words, e.g. certify.\"mode I\".kind=...") from None
+        doc = None
     parts = []
-    while isinstance(doc, dict):
+    while isinstance(doc, dict) and len(doc) == 1:
         (key, doc), = doc.items()
         parts.append(key)
+    if not parts or type(doc) is not int:  # e.g. a NAME that smuggles in a second line
+        raise InputError("--set", f"{name!r} is not a key; quote parts that are not bare "
+                                  "words, e.g. certify.\"mode I\".kind=...")
     return parts
 
 
@@ -459,9 +461,12 @@ def apply_set(raw: dict[str, Any], sets) -> dict[str, Any]:
             raise InputError("--set", f"{item!r} is not NAME=VALUE")
         name, text = item.split("=", 1)
         try:
-            value = tomllib.loads(f"v = {text}")["v"]
+            doc = tomllib.loads(f"v = {text}")
         except tomllib.TOMLDecodeError:
-            value = text  # a bare word: a string such as scenario=fig6_safety
+            doc = {"v": text}  # a bare word: a string such as scenario=fig6_safety
+        if len(doc) != 1:
+            raise InputError("--set", f"{item!r}: VALUE must be one TOML value (no new lines)")
+        value = doc["v"]
         parts = _set_path(name.strip())
         if len(parts) > 1 or parts[0] not in _TOP:
             if parts[0] not in _TOP:

@@ -299,11 +299,24 @@ def _batched_solve(K, b):
 
 
 def _normalise(P):
-    """Symmetrise and scale to lambda_max = 1 (batched over leading axes)."""
+    """Symmetrise and scale to lambda_max = 1 (batched over leading axes); NaN where P is
+    not finite (a singular Lyapunov system at a marginal point) or has no positive
+    eigenvalue."""
     P = _sym(np.asarray(P, dtype=np.float64))
-    top = np.linalg.eigvalsh(P)[..., -1]
+    finite = np.all(np.isfinite(P), axis=(-2, -1))
+    # eigvalsh raises "Eigenvalues did not converge" on a NaN matrix: only finite ones.
+    top = np.linalg.eigvalsh(np.where(finite[..., None, None], P, 0.0))[..., -1]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return P / np.where(top > 0, top, np.nan)[..., None, None]
+        return P / np.where(finite & (top > 0), top, np.nan)[..., None, None]
+
+
+def _spectral_radius(M):
+    """max |lambda| per matrix of a stack; inf where a matrix is not finite (an overflowed
+    matrix exponential) instead of numpy's LinAlgError."""
+    M = np.asarray(M, dtype=np.float64)
+    finite = np.all(np.isfinite(M), axis=(-2, -1))
+    rho = np.abs(np.linalg.eigvals(np.where(finite[..., None, None], M, 0.0))).max(axis=-1)
+    return np.where(finite, rho, np.inf)
 
 
 def _spec_norm(A):

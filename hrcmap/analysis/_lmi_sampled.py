@@ -52,6 +52,7 @@ from ._lmi import (
     _full_point,
     _normalise,
     _spec_norm,
+    _spectral_radius,
     _sym,
     coupled_matrices,
     discrete_lyapunov_batch,
@@ -245,7 +246,7 @@ def max_stable_period(params: Mapping[str, Any], law: str = "acceleration",
     grid = np.geomspace(h_min, h_max, n_grid)
     rep = {k: np.repeat(v, n_grid) for k, v in cols.items()}
     Ad = sampled_matrices(rep, np.tile(grid, N), law, environment, d_v)
-    rho = np.abs(np.linalg.eigvals(Ad)).max(axis=1).reshape(N, n_grid)
+    rho = _spectral_radius(Ad).reshape(N, n_grid)
     unstable = ~(rho < 1.0)
     first = np.where(unstable.any(axis=1), np.argmax(unstable, axis=1), n_grid)
     out = np.where(first == n_grid, h_max, np.nan)
@@ -255,8 +256,7 @@ def max_stable_period(params: Mapping[str, Any], law: str = "acceleration",
         sub = {k: v[todo] for k, v in cols.items()}
         for _ in range(bisect):
             mid = np.sqrt(lo * hi)
-            r = np.abs(np.linalg.eigvals(sampled_matrices(sub, mid, law, environment, d_v))
-                       ).max(axis=1)
+            r = _spectral_radius(sampled_matrices(sub, mid, law, environment, d_v))
             st = r < 1.0
             lo, hi = np.where(st, mid, lo), np.where(st, hi, mid)
         out[todo] = lo

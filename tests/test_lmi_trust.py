@@ -4,11 +4,22 @@ independently of hrcmap (design.md section 1's matrix, numpy eigvals, scipy expm
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
+import pytest
+import scipy.linalg as sla
 
+from hrcmap._errors import InputError
 from hrcmap.analysis import certify_points
+from hrcmap.analysis._lmi_families import certificate_record
+from hrcmap.analysis._lmi_sampled import (
+    certify_sampled,
+    max_stable_period,
+    sampled_matrices,
+    velocity_law_continuous,
+)
 
 DEFAULTS = {"K_Rd": 10.0, "K_Hp": 10.0, "K_Hd": 50.0, "K_Hf": 10.0, "K_HR": 30.0}
 
@@ -89,3 +100,85 @@ def test_marginal_points_are_not_certified_and_never_crash():
     # the healthy edge points are certified (so the test is not vacuous)
     i = names.index("K_Rf0")
     assert r["certified"][i] and r["max_stable_period"][i] == 1e-2
+
+
+# ------------------------------------------------- 2-3. the one sampled velocity law
+
+
+def _velocity_zoh(h, K_Rp, K_Rf, d, K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0):
+    """Independent ZOH closed loop of design.md 1.6's law u = -K_Rp x - d x' + K_Rf f with
+    the measured velocity x' = the previous (held) command, the hand continuous (eq. 3).
+    State [x_R, x_H, v_H, u_prev]."""
+    Ac = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0],
+                   [-K_Hf * K_HR, -K_Hp - K_Hf * K_HR, -K_Hd]])
+    aug = np.zeros((4, 4))
+    aug[:3, :3], aug[0, 3] = Ac, 1.0  # x_R' = u
+    E = sla.expm(aug * h)
+    Phi, Gam = E[:3, :3], E[:3, 3:]
+    g = np.array([[-K_Rp - K_Rf * K_HR, -K_Rf * K_HR, 0.0]])  # f = -K_HR (x_R + x_H)
+    return np.block([[Phi + Gam @ g, -d * Gam], [g, -d * np.ones((1, 1))]])
+
+
+def _rho(M):
+    return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+def test_sampled_velocity_law_agrees_with_independent_zoh_loop():
+    p = {"K_Rp": 1.0, "K_Rf": 0.05}
+    hbars = {}
+    for d in (0.0, 0.3, 0.6):
+        hb = float(max_stable_period({k: np.array([v]) for k, v in p.items()},
+                                     law="velocity", d_v=d)[0])
+        hbars[d] = hb
+        if hb < 1.0:  # h_max: stable on the whole search range
+            assert _rho(_velocity_zoh(0.98 * hb, **p, d=d)) < 1 < _rho(
+                _velocity_zoh(1.02 * hb, **p, d=d)), d
+        else:
+            assert all(_rho(_velocity_zoh(h, **p, d=d)) < 1 for h in (0.1, 0.5, 0.99))
+    # damping that damps the continuous loop adds a pole near -d per sample: a larger d
+    # lowers the largest stable period (with '+ d' it would raise it)
+    assert hbars[0.0] > hbars[0.3] > hbars[0.6]
+    # at h = 0.5 s the verdict flips between d = 0.3 and d = 0.6, as the oracle says
+    for d, expect in ((0.3, True), (0.6, False)):
+        c = certify_sampled(p, 0.5, law="velocity", d_v=d)
+        assert (_rho(_velocity_zoh(0.5, **p, d=d)) < 1) is expect
+        assert c.certified is expect, d
+        assert c.details["spectral_radius"] == _approx(_rho(_velocity_zoh(0.5, **p, d=d)))
+
+
+def _approx(x):
+    return pytest.approx(x, rel=1e-9)
+
+
+def test_certify_and_validate_use_one_velocity_law():
+    from hrcmap.validation import velocity_law_matrices
+
+    p = {"K_Rp": 2.0, "K_Rf": 0.3, **DEFAULTS}
+    for d in (0.0, 0.3, 2.0):
+        Ac = velocity_law_continuous({k: np.array([v]) for k, v in p.items()}, d_v=d)[0]
+        Av = velocity_law_matrices(p["K_Rp"], p["K_Rf"], d, p["K_Hp"], p["K_Hd"],
+                                   p["K_Hf"], p["K_HR"])
+        np.testing.assert_allclose(Ac, Av, rtol=1e-14, atol=0)
+        # closed form: (1 + d) x_R' = -(K_Rp + K_Rf K_HR) x_R - K_Rf K_HR x_H
+        np.testing.assert_allclose(Ac[0], np.array([-(2.0 + 0.3 * 30.0), -0.3 * 30.0, 0.0])
+                                   / (1.0 + d), rtol=1e-14)
+    # and the sampled certificate's Ad is the independent ZOH loop at d != 0
+    Ad = sampled_matrices({"K_Rp": 1.0, "K_Rf": 0.05}, 0.01, law="velocity", d_v=0.3)[0]
+    Mi = _velocity_zoh(0.01, 1.0, 0.05, 0.3)
+    # hrcmap's state is [x_R, x_H, v_H, u_prev] too
+    np.testing.assert_allclose(Ad, Mi, rtol=1e-10, atol=1e-12)
+    with pytest.raises(InputError, match="d_v"):
+        certify_sampled({"K_Rp": 1.0}, 0.01, law="velocity", d_v=-0.1)
+
+
+def test_sampled_velocity_law_with_hand_force_gain_zero():
+    # K_Hf = 0 is admissible (a hand that does not yield to force): no division by zero
+    p = {"K_Rp": 1.0, "K_Rf": 0.05, "K_Hf": 0.0}
+    for h in (0.01, 0.2):
+        c = certify_sampled(p, h, law="velocity", d_v=0.3)
+        assert c.details["loop_gain"] is None
+        expect = _rho(_velocity_zoh(h, 1.0, 0.05, 0.3, K_Hf=0.0)) < 1
+        assert c.certified is expect
+        json.dumps(certificate_record("kHf0", "sampled", c), allow_nan=False)
+    assert certify_sampled({**p, "K_Hf": 10.0}, 0.01, law="velocity").details[
+        "loop_gain"] == _approx(0.05 * 50.0 / 10.0)

@@ -20,8 +20,8 @@ also hold ``environment`` and switch parameters such as ``theta_III``) and one
     ``modes`` and angles as above (numbers only), optional ``transitions`` (pairs of
     mode labels) and ``search_signal`` (default true).
 ``sampled``
-    ``period`` (s) or ``rate_hz``, ``law`` ("acceleration" or "velocity"), ``d_v``,
-    ``h_max``, and fixed gains (numbers).
+    ``period`` (s) or ``rate_hz``, ``law`` ("acceleration" or "velocity"), ``d_v`` (the
+    damping gain d >= 0 of design.md 1.6), ``h_max``, and fixed gains (numbers).
 
 Everything is checked before anything is computed, so bad input raises
 :class:`hrcmap.InputError` and nothing is written.
@@ -293,8 +293,8 @@ def _parse_family(name: str, spec: Mapping[str, Any], base, switch, env) -> Fami
         raise InputError(f"{field}.law", f"unknown law '{law}'{suggest(str(law), LAWS)}; "
                          "choose one of " + ", ".join(LAWS))
     d_v = _number(spec.get("d_v", 0.0), f"{field}.d_v")
-    if d_v >= 1.0:
-        raise InputError(f"{field}.d_v", "must be < 1")
+    if not d_v >= 0.0:
+        raise InputError(f"{field}.d_v", "the damping gain d must be >= 0 (design.md 1.6)")
     h_max = _number(spec.get("h_max", 1.0), f"{field}.h_max")
     if not h_max > 0:
         raise InputError(f"{field}.h_max", "must be positive")

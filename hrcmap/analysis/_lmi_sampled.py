@@ -11,17 +11,20 @@ pessimistic):
   the coupling F = -K_HR (x_R + x_H)), u_k = -K_Rp x_R,k - K_Rd v_R,k + K_Rf F_k (plus
   the spring environment through the sensor). State [x_R, x_H, v_R, v_H]; as h -> 0 the
   closed loop tends to exp(A h) with the A of design.md 1.
-- ``law="velocity"``: the speed-control law of Z23 eq. 33 (design.md 1.6),
-  u_k = -k sin(theta) (x_R,k - x_Rr) + d_v v_R,k + k cos(theta) F_k, with the robot an
-  ideal velocity servo (x_R' = u_k over the period, so the measured v_R,k = u_{k-1}) and
-  the human continuous. hrcmap reads k sin(theta) and k cos(theta) as the point's K_Rp
-  (1/s) and K_Rf (m/(N s)) reinterpreted as velocity gains; d_v (default 0, the paper
-  gives none) is the ``+ d xi'`` term. State [x_R, x_H, v_H, u_{k-1}]. Its continuous
+- ``law="velocity"``: the speed-control law of Z23 eq. 33 in design.md 1.6's form,
+  u_k = -K_Rp (x_R,k - x_Rr) - d_v v_R,k + K_Rf F_k with d_v >= 0 (damping that damps),
+  defined once in :func:`hrcmap.sim._velocity_law.velocity_command` (the UR5 velocity
+  controller of the validation evaluates the same function), with the robot an ideal
+  velocity servo (x_R' = u_k over the period, so the measured v_R,k = u_{k-1}) and the
+  human continuous. K_Rp = k sin(theta) (1/s) and K_Rf = k cos(theta) (m/(N s)) are the
+  point's gains reinterpreted as velocity gains; d_v defaults to 0 (the paper gives
+  none). State [x_R, x_H, v_H, u_{k-1}]; the term -d_v u_{k-1} puts a pole near -d_v,
+  so d_v >= 1 is never Schur stable (a result, not an input error). Its continuous
   counterpart (:func:`velocity_law_continuous`) solves the algebraic loop exactly and can
   call stable what the sampled loop makes chatter: with the hand's damping
   b_h = K_Hd / K_Hf (N s/m) in the loop, the per-sample loop gain is about
-  k cos(theta) b_h (reported as ``loop_gain``), and the hand-robot spring adds
-  h k cos(theta) K_HR.
+  K_Rf b_h (reported as ``loop_gain``; None for K_Hf = 0, a hand that does not yield
+  to force), and the hand-robot spring adds h K_Rf K_HR.
 
 A discrete certificate is P > 0 with Ad^T P Ad - P < 0 for the one Ad of one h: the
 discrete Lyapunov equation Ad^T P Ad - P = -I has such a solution exactly when Ad is
@@ -42,6 +45,7 @@ import scipy.linalg as sla
 
 from .._errors import InputError
 from ..sim._coupled import check_environment
+from ..sim._velocity_law import velocity_law_coefficients, velocity_law_matrices
 from ._lmi import (
     CERTIFIED,
     NOT_CERTIFIED,
@@ -99,13 +103,14 @@ def _open_loop(params, law, environment, d_v):
     A0[:, 2, 2] = A[:, 3, 3]
     B = np.zeros((N, 4, 1))
     B[:, 0, 0] = 1.0
-    # u_k = -K_Rp x_R + K_Rf F + d_v u_prev, F = -K_HR (x_R + x_H) (robot velocity = u_prev).
+    # u_k: the one velocity law (design.md 1.6) at the sampled state, the measured robot
+    # velocity being the held previous command u_prev; no grip damping in this model.
+    spring = environment == "spring"
+    cx, ch, cv, cr = velocity_law_coefficients(
+        c["K_Rp"], c["K_Rf"], d_v, c["K_HR"], 0.0, c["K_RE"] if spring else 0.0,
+        c["D_RE"] if spring else 0.0)
     K = np.zeros((N, 1, 4))
-    K[:, 0, 0] = -c["K_Rp"] - c["K_Rf"] * c["K_HR"]
-    K[:, 0, 1] = -c["K_Rf"] * c["K_HR"]
-    K[:, 0, 3] = d_v
-    if environment == "spring":
-        K[:, 0, 0] -= c["K_Rf"] * c["K_RE"]
+    K[:, 0, 0], K[:, 0, 1], K[:, 0, 2], K[:, 0, 3] = cx, ch, cv, cr
     return A0, B, K
 
 
@@ -128,8 +133,8 @@ def sampled_matrices(params: Mapping[str, Any], h, law: str = "acceleration",
       docstring.
     - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
       ``"wall"`` (out of contact).
-    - `d_v`: dimensionless velocity-feedback term of the velocity law, the ``+ d xi'`` of
-      Z23 eq. 33 (default 0; the paper gives none); ignored by the acceleration law.
+    - `d_v`: dimensionless damping gain d >= 0 of the velocity law, the ``- d xi'`` of
+      design.md 1.6 (default 0; the paper gives none); ignored by the acceleration law.
 
     **Returns:** Ad, shape (N, 4, 4): the one-period closed-loop transition matrix, state
     [x_R, x_H, v_R, v_H] (acceleration law) or [x_R, x_H, v_H, u_{k-1}] (velocity law).
@@ -151,13 +156,27 @@ def sampled_matrices(params: Mapping[str, Any], h, law: str = "acceleration",
 def velocity_law_continuous(params: Mapping[str, Any], environment: str = "none",
                             d_v: float = 0.0) -> np.ndarray:
     """The continuous-time counterpart of the velocity law, state [x_R, x_H, v_H]:
-    x_R' = (-K_Rp x_R + K_Rf F) / (1 - d_v), human as in design.md 1. (N, 3, 3)."""
-    A0, _, K = _open_loop(params, "velocity", environment, 0.0)
-    if d_v >= 1.0:
-        raise InputError("sampled.d_v", "the velocity term d_v must be < 1")
-    Ac = A0[:, :3, :3].copy()
-    Ac[:, 0, :] = K[:, 0, :3] / (1.0 - d_v)
-    return Ac
+    x_R' = (-K_Rp x_R + K_Rf F) / (1 + d_v), human as in design.md 1
+    (:func:`hrcmap.sim._velocity_law.velocity_law_matrices` without grip damping).
+
+    **Arguments:** `params`, `environment` as for :func:`sampled_matrices`; `d_v` the
+    damping gain d >= 0 (default 0).
+
+    **Returns:** (N, 3, 3) array.
+    """
+    check_environment(environment)
+    _check_damping(d_v)
+    c = _columns(params)
+    spring = environment == "spring"
+    return velocity_law_matrices(c["K_Rp"], c["K_Rf"], d_v, c["K_Hp"], c["K_Hd"], c["K_Hf"],
+                                 c["K_HR"], 0.0, c["K_RE"] if spring else 0.0,
+                                 c["D_RE"] if spring else 0.0)
+
+
+def _check_damping(d_v, field: str = "sampled.d_v") -> None:
+    if not (math.isfinite(d_v) and d_v >= 0):
+        raise InputError(field, f"the damping gain d must be a number >= 0 (design.md 1.6), "
+                                f"got {d_v!r}")
 
 
 def certify_discrete_batch(Ad: np.ndarray, rtol: float = RTOL) -> dict[str, np.ndarray]:
@@ -271,7 +290,8 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
     ``details`` adds the spectral radius, ``max_stable_period`` (first loss of stability
     along h, :func:`max_stable_period`), a verified certificate at 0.999 of it, the
     continuous-time verdict of the same law (max Re lambda) and, for the velocity law,
-    ``loop_gain`` = K_Rf K_Hd / K_Hf.
+    ``loop_gain`` = K_Rf K_Hd / K_Hf (None for K_Hf = 0: the hand does not yield to force,
+    so its damping is not in the loop).
 
     **Arguments:**
 
@@ -293,6 +313,7 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
         raise InputError("sampled.period", f"the period must be a positive number of "
                          f"seconds, got {period!r}")
     _check_law(law)
+    _check_damping(d_v)
     full = _full_point(point)
     Ad = sampled_matrices(full, period, law, environment, d_v)
     r = certify_discrete_batch(Ad, rtol)
@@ -309,7 +330,10 @@ def certify_sampled(point: Mapping[str, Any], period: float, *, law: str = "acce
         details["certified_at_0.999_max_period"] = bool(
             certify_discrete_batch(Ah, rtol)["certified"][0])
     if law == "velocity":
-        details["loop_gain"] = full["K_Rf"] * full["K_Hd"] / full["K_Hf"]
+        # b_h = K_Hd / K_Hf is the force per hand velocity; K_Hf = 0 (admissible) is a hand
+        # that does not yield, whose damping never enters the loop: no such gain.
+        details["loop_gain"] = (full["K_Rf"] * full["K_Hd"] / full["K_Hf"]
+                                if full["K_Hf"] != 0 else None)
         details["d_v"] = d_v
     notes = [f"exponential stability of the {law}-command loop sampled at h = {period:g} s "
              "with zero-order hold, no delay, this one parameter point; other periods, "

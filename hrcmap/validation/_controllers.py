@@ -24,7 +24,9 @@ D_rot omega. Held axes use K_Rp = 400 1/s^2, K_Rd = 40 1/s, K_Rf = 0.
 
 **(b) Velocity commands** (:class:`VelocityController`), the UR5 experiments' speed
 control (Z23 eq. 33 with design.md's sign convention, so that the position term
-restores and the force term moves along the push):
+restores, the force term moves along the push and the velocity term damps; the law is
+:func:`hrcmap.sim._velocity_law.velocity_command`, the one the sampled-data certificates
+use):
 
     u_j = -K_Rp,j (x_j - x_r,j) - K_Rd,j x_j' + K_Rf,j f_j,          q'_cmd = J^-1 u,
 
@@ -56,6 +58,7 @@ import mujoco
 import numpy as np
 
 from .._errors import InputError
+from ..sim._velocity_law import velocity_command, velocity_law_matrices
 from ._hand import ForceSensor, apply_tool_force
 from ._ur5 import HOME_Q, TIMESTEP, build_ur5, set_servo_gains, ur5_mjcf
 
@@ -244,8 +247,9 @@ class VelocityController(_Cartesian):
     def cart_velocity(self, f_ext, t, torque=None):
         arm = self.arm
         u = np.empty(6)
-        u[:3] = (-self.K_Rp * (arm.x - self.reference(t)) - self.K_Rd * arm.xd
-                 + self.K_Rf * f_ext[:3])
+        # The one definition of the law, shared with the sampled-data certificates.
+        u[:3] = velocity_command(self.K_Rp, self.K_Rf, self.K_Rd, arm.x, self.reference(t),
+                                 arm.xd, f_ext[:3])
         u[3:] = self.rot_hold * orientation_error(arm.R, self.R0)
         if torque is not None:
             u[3:] += self.rot_Kf * torque
@@ -258,41 +262,6 @@ class VelocityController(_Cartesian):
         # the tool is at constant velocity when the sensor is read.
         self.f_used = f_ext[:3].copy()
         return np.linalg.solve(arm.J, self.cart_velocity(self.f_used, t, torque))
-
-
-def velocity_law_matrices(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR, b_HR=0.0):
-    """Continuous model of the velocity law (b) coupled to the hand, state [x_R, x_H, v_H].
-
-    v_R (1 + K_Rd + K_Rf b) = -K_Rp x_R + K_Rf (-K_HR (x_R + x_H) - b v_H) (+ references),
-    v_H' = -K_Hp x_H - K_Hd v_H + K_Hf F, F = -K_HR (x_R + x_H) - b (v_R + v_H).
-
-    This is the speed-control law of design.md section 1.6 (Z23 eq. 33) with the hand of
-    eq. 3 and the coupling sign convention of section 1; the robot's velocity is
-    algebraic (the servo is taken as ideal), so the state has three components.
-
-    **Arguments:**
-
-    - `K_Rp`: the law's position gain (1/s).
-    - `K_Rf`: the law's force gain (m/(N s)); negative in Mode IV.
-    - `K_Rd`: the law's dimensionless damping gain d on the measured velocity (0: none).
-    - `K_Hp`, `K_Hd`, `K_Hf`: the hand's stiffness (1/s^2), damping (1/s) and force gain
-      (1/kg) of design.md eq. 3.
-    - `K_HR`: stiffness of the hand-robot coupling (N/m).
-    - `b_HR`: damping of the hand's grip (N s/m, ``SimHand.b_HR``); default 0, no grip
-      damping in the loop.
-
-    **Returns:** the 3x3 matrix A_v (references omitted). Its eigenvalues decide the
-    continuous verdict; the sampled law additionally needs K_Rd + K_Rf b < 1.
-    """
-    den = 1.0 + K_Rd + K_Rf * b_HR
-    # v_R = r . [x_R, x_H, v_H]
-    r = np.array([-K_Rp - K_Rf * K_HR, -K_Rf * K_HR, -K_Rf * b_HR]) / den
-    F = np.array([-K_HR, -K_HR, -b_HR]) - b_HR * r
-    A = np.zeros((3, 3))
-    A[0] = r
-    A[1, 2] = 1.0
-    A[2] = np.array([0.0, -K_Hp, -K_Hd]) + K_Hf * F
-    return A
 
 
 # -- the simulation loop shared by point validation and the assembly workflows -----------

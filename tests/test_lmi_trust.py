@@ -182,3 +182,31 @@ def test_sampled_velocity_law_with_hand_force_gain_zero():
         json.dumps(certificate_record("kHf0", "sampled", c), allow_nan=False)
     assert certify_sampled({**p, "K_Hf": 10.0}, 0.01, law="velocity").details[
         "loop_gain"] == _approx(0.05 * 50.0 / 10.0)
+
+
+# ------------------------------------------- 7. one tolerance for every re-verification
+
+
+def test_every_verification_uses_the_one_tolerance():
+    from hrcmap.analysis._lmi import RTOL, verify_continuous, verify_discrete
+    from hrcmap.analysis._lmi_sampled import certify_discrete_batch
+    from hrcmap.analysis._lmi_switch import verify_dwell
+
+    # A = -c I + skew: with P = I, A^T P + P A = -2c I exactly, |A|_2 = sqrt(c^2 + w^2);
+    # the threshold is RTOL (2 |A|_2): c on either side of it flips every verdict alike.
+    w = 50.0
+    for factor, expect in ((0.5, False), (2.0, True)):
+        c = factor * RTOL * w
+        A = np.array([[-c, w], [-w, -c]])
+        v = verify_continuous(np.eye(2), [A])
+        assert v.ok is expect
+        assert v.tolerances[0] == pytest.approx(RTOL * 2 * np.linalg.norm(A, 2), rel=1e-12)
+        assert verify_dwell([np.eye(2)], [A], 1.0, []).ok is expect
+    # Ad = rho R: Ad^T Ad - I = (rho^2 - 1) I, threshold RTOL (rho^2 + 1) ~ 2 RTOL; the
+    # Lyapunov solution is a multiple of I, so the batch check sees the same P.
+    for gap, expect in ((1.0 * RTOL, False), (4.0 * RTOL, True)):
+        rho = math.sqrt(1.0 - gap)
+        R = np.array([[math.cos(1.0), -math.sin(1.0)], [math.sin(1.0), math.cos(1.0)]])
+        Ad = rho * R
+        assert verify_discrete(np.eye(2), [Ad]).ok is expect
+        assert bool(certify_discrete_batch(Ad[None])["certified"][0]) is expect

@@ -323,6 +323,43 @@ def _spec_norm(A):
     return np.linalg.norm(A, ord=2, axis=(-2, -1))
 
 
+def _continuous_check(P, A, alpha=0.0, rtol: float = RTOL):
+    """The one float64 test of the continuous Lyapunov inequality, batched: P (..., n, n),
+    already scaled to lambda_max = 1, on A (..., n, n) (broadcast), decay rate alpha
+    (scalar or (...,)). Passes where lambda_min(P) > rtol and lambda_max(A^T P + P A +
+    2 alpha P) < -rtol (2 |A|_2 + 2 |alpha|) (the thresholds of the module docstring).
+    **Returns:** ``(ok, pmin, lmax, tol)`` arrays; ok is False where P is not finite."""
+    P = np.asarray(P, dtype=np.float64)
+    A = np.asarray(A, dtype=np.float64)
+    alpha = np.asarray(alpha, dtype=np.float64)
+    finite = np.all(np.isfinite(P), axis=(-2, -1))
+    Ps = np.where(finite[..., None, None], P, np.eye(P.shape[-1]))
+    pmin = np.linalg.eigvalsh(Ps)[..., 0]
+    M = np.swapaxes(A, -1, -2) @ Ps
+    lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, -1, -2)
+                                   + 2.0 * alpha[..., None, None] * Ps))[..., -1]
+    tol = rtol * (2.0 * _spec_norm(A) + 2.0 * np.abs(alpha))
+    return finite & (pmin > rtol) & (lmax < -tol), pmin, lmax, tol
+
+
+def _discrete_check(P, Ad, rtol: float = RTOL, P_next=None):
+    """The one float64 test of the discrete Lyapunov inequality, batched like
+    :func:`_continuous_check`: lambda_min(P) > rtol and lambda_max(Ad^T P_next Ad - P) <
+    -rtol (|Ad|_2^2 + 1), P_next = P unless given (a switch i -> j of a dwell-time
+    certificate). **Returns:** ``(ok, pmin, lmax, tol)``."""
+    P = np.asarray(P, dtype=np.float64)
+    Ad = np.asarray(Ad, dtype=np.float64)
+    Pj = P if P_next is None else np.asarray(P_next, dtype=np.float64)
+    finite = np.all(np.isfinite(P), axis=(-2, -1)) & np.all(np.isfinite(Pj), axis=(-2, -1))
+    eye = np.eye(P.shape[-1])
+    Ps = np.where(finite[..., None, None], P, eye)
+    Pjs = np.where(finite[..., None, None], Pj, eye)
+    pmin = np.linalg.eigvalsh(Ps)[..., 0]
+    lmax = np.linalg.eigvalsh(_sym(np.swapaxes(Ad, -1, -2) @ Pjs @ Ad - Ps))[..., -1]
+    tol = rtol * (_spec_norm(Ad) ** 2 + 1.0)
+    return finite & (pmin > rtol) & (lmax < -tol), pmin, lmax, tol
+
+
 def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
                       rtol: float = RTOL) -> Verification:
     """Independent float64 check of A_k^T P + P A_k + 2 alpha P < 0 and P > 0.
@@ -350,13 +387,9 @@ def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
     As = np.asarray(matrices, dtype=np.float64).reshape(-1, *Pn.shape)
     if not np.all(np.isfinite(Pn)):
         return Verification(False, math.nan, [math.nan] * len(As), [math.nan] * len(As), rtol)
-    pmin = float(np.linalg.eigvalsh(Pn)[0])
-    M = np.swapaxes(As, 1, 2) @ Pn
-    L = _sym(M + np.swapaxes(M, 1, 2) + 2.0 * alpha * Pn)
-    lmax = np.linalg.eigvalsh(L)[:, -1]
-    tol = rtol * (2.0 * _spec_norm(As) + 2.0 * abs(alpha))
-    ok = bool(pmin > rtol and np.all(lmax < -tol))
-    return Verification(ok, pmin, [float(x) for x in lmax], [float(t) for t in tol], rtol)
+    ok, pmin, lmax, tol = _continuous_check(Pn[None], As, alpha, rtol)
+    return Verification(bool(np.all(ok)), float(pmin[0]), [float(x) for x in lmax],
+                        [float(t) for t in tol], rtol)
 
 
 def verify_discrete(P, matrices: Sequence[np.ndarray], rtol: float = RTOL) -> Verification:
@@ -379,12 +412,9 @@ def verify_discrete(P, matrices: Sequence[np.ndarray], rtol: float = RTOL) -> Ve
     if not np.all(np.isfinite(Pn)):
         return Verification(False, math.nan, [math.nan] * len(Ads), [math.nan] * len(Ads),
                             rtol)
-    pmin = float(np.linalg.eigvalsh(Pn)[0])
-    L = _sym(np.swapaxes(Ads, 1, 2) @ Pn @ Ads - Pn)
-    lmax = np.linalg.eigvalsh(L)[:, -1]
-    tol = rtol * (_spec_norm(Ads) ** 2 + 1.0)
-    ok = bool(pmin > rtol and np.all(lmax < -tol))
-    return Verification(ok, pmin, [float(x) for x in lmax], [float(t) for t in tol], rtol)
+    ok, pmin, lmax, tol = _discrete_check(Pn[None], Ads, rtol)
+    return Verification(bool(np.all(ok)), float(pmin[0]), [float(x) for x in lmax],
+                        [float(t) for t in tol], rtol)
 
 
 def achieved_decay(P, matrices: Sequence[np.ndarray]) -> float:
@@ -443,20 +473,12 @@ def certify_matrices(A: np.ndarray, backoff: float = 1e-3, rtol: float = RTOL) -
     out["status"][~finite] = STATUS_CODES[SOLVER_FAILED]
     todo = np.flatnonzero(finite & (bound > 0))
     eye = np.eye(n)
-    norms = _spec_norm(Af)
     for frac in (1.0 - backoff, 0.5, 0.0):
         if todo.size == 0:
             break
         alpha = frac * bound[todo]
-        As = Af[todo] + alpha[:, None, None] * eye
-        P = _normalise(lyapunov_batch(As))
-        good = np.all(np.isfinite(P), axis=(1, 2))
-        Ps = np.where(good[:, None, None], P, eye)
-        pmin = np.linalg.eigvalsh(Ps)[:, 0]
-        M = np.swapaxes(As, 1, 2) @ Ps  # A^T P + alpha P
-        lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, 1, 2)))[:, -1]
-        tol = rtol * (2.0 * norms[todo] + 2.0 * np.abs(alpha))
-        ok = good & (pmin > rtol) & (lmax < -tol)
+        P = _normalise(lyapunov_batch(Af[todo] + alpha[:, None, None] * eye))
+        ok, pmin, lmax, _ = _continuous_check(P, Af[todo], alpha, rtol)
         idx = todo[ok]
         out["certified"][idx] = True
         out["status"][idx] = STATUS_CODES[CERTIFIED]
@@ -1121,11 +1143,8 @@ def spot_check(box: Mapping[str, Any] | None, P, *, theta_mod=None, K_nor=None,
     if A.shape[0] == 1:
         A = np.repeat(A, n, axis=0)
     sa = np.linalg.eigvals(A).real.max(axis=1)
-    Pn = _normalise(P)
-    M = np.swapaxes(A, 1, 2) @ Pn
-    lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, 1, 2) + 2 * alpha * Pn))[:, -1]
-    tol = rtol * (2 * _spec_norm(A) + 2 * abs(alpha))
+    ok, _, lmax, _ = _continuous_check(_normalise(P)[None], A, alpha, rtol)
     return {"points": int(n), "all_stable": bool(np.all(sa < 0)),
-            "all_lyapunov": bool(np.all(lmax < -tol)),
+            "all_lyapunov": bool(np.all(ok)),
             "max_spectral_abscissa": float(sa.max()),
             "worst_lyapunov_max_eig": float(lmax.max())}

@@ -53,9 +53,9 @@ from ._lmi import (
     SOLVER_FAILED,
     Certificate,
     _columns,
+    _discrete_check,
     _full_point,
     _normalise,
-    _spec_norm,
     _spectral_radius,
     _sym,
     coupled_matrices,
@@ -200,13 +200,7 @@ def certify_discrete_batch(Ad: np.ndarray, rtol: float = RTOL) -> dict[str, np.n
     idx = np.flatnonzero(finite & (rho < 1.0))
     if idx.size:
         P = _normalise(discrete_lyapunov_batch(Af[idx]))
-        good = np.all(np.isfinite(P), axis=(1, 2))
-        Ps = np.where(good[:, None, None], P, np.eye(n))
-        pmin = np.linalg.eigvalsh(Ps)[:, 0]
-        A = Af[idx]
-        lmax = np.linalg.eigvalsh(_sym(np.swapaxes(A, 1, 2) @ Ps @ A - Ps))[:, -1]
-        tol = rtol * (_spec_norm(A) ** 2 + 1.0)
-        ok = good & (pmin > rtol) & (lmax < -tol)
+        ok, pmin, lmax, _ = _discrete_check(P, Af[idx], rtol)
         j = idx[ok]
         out["certified"][j] = True
         out["status"][j] = 0

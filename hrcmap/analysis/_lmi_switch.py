@@ -47,9 +47,10 @@ from ._lmi import (
     SOLVER_FAILED,
     Certificate,
     Verification,
+    _continuous_check,
+    _discrete_check,
     _matrices_of,
     _solve_clarabel,
-    _spec_norm,
     _sym,
     common_lyapunov,
     family_vertices,
@@ -209,21 +210,27 @@ def verify_dwell(Ps: Sequence[np.ndarray], matrices: Sequence[np.ndarray], T: fl
     transition, in that order.
     """
     Ps = [_sym(np.asarray(P, dtype=np.float64)) for P in Ps]
+    # eigvalsh raises on a NaN matrix: a non-finite candidate simply fails
+    if not all(np.all(np.isfinite(P)) for P in Ps):
+        return Verification(False, math.nan, [], [], rtol)
     scale = max(float(np.linalg.eigvalsh(P)[-1]) for P in Ps)
     if not (math.isfinite(scale) and scale > 0):
         return Verification(False, math.nan, [], [], rtol)
     Ps = [P / scale for P in Ps]
-    pmin = min(float(np.linalg.eigvalsh(P)[0]) for P in Ps)
-    lmax, tols = [], []
+    oks, pmins, lmax, tols = [], [], [], []
     for A, P in zip(matrices, Ps, strict=True):
-        lmax.append(float(np.linalg.eigvalsh(_sym(A.T @ P + P @ A))[-1]))
-        tols.append(rtol * 2.0 * float(_spec_norm(A)))
+        ok, pm, lm, tl = _continuous_check(P, A, 0.0, rtol)
+        oks.append(bool(ok))
+        pmins.append(float(pm))
+        lmax.append(float(lm))
+        tols.append(float(tl))
     for i, j in transitions:
         Phi = sla.expm(np.asarray(matrices[i]) * T)
-        lmax.append(float(np.linalg.eigvalsh(_sym(Phi.T @ Ps[j] @ Phi - Ps[i]))[-1]))
-        tols.append(rtol * (float(_spec_norm(Phi)) ** 2 + 1.0))
-    ok = pmin > rtol and all(x < -t for x, t in zip(lmax, tols, strict=True))
-    return Verification(bool(ok), pmin, lmax, tols, rtol)
+        ok, _, lm, tl = _discrete_check(Ps[i], Phi, rtol, P_next=Ps[j])
+        oks.append(bool(ok))
+        lmax.append(float(lm))
+        tols.append(float(tl))
+    return Verification(all(oks), min(pmins), lmax, tols, rtol)
 
 
 def certify_dwell(matrices: Sequence[np.ndarray] | None = None, *,

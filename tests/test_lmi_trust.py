@@ -210,3 +210,47 @@ def test_every_verification_uses_the_one_tolerance():
         Ad = rho * R
         assert verify_discrete(np.eye(2), [Ad]).ok is expect
         assert bool(certify_discrete_batch(Ad[None])["certified"][0]) is expect
+
+
+# ------------------------------------------------------ 6. the one Mode IV limit
+
+
+def test_mode_iv_limit_agrees_with_numpy_bisection():
+    from hrcmap.analysis import mode_iv_limit
+    from hrcmap.analysis._lmi import THETA_BOUNDARY_TOL
+
+    lim = mode_iv_limit(10.0, base=DEFAULTS)
+    a, b = _mode_iv_limit_numpy(10.0)
+    # stable, and the true boundary within the stated tolerance above it
+    assert _abscissa(K_Rp=10 * math.sin(lim), K_Rf=10 * math.cos(lim)) < 0
+    assert lim <= b and a - lim <= THETA_BOUNDARY_TOL
+    assert mode_iv_limit() == lim  # the registered defaults are the paper's values
+    # the certificate's exact boundary is the same number
+    from hrcmap.analysis import largest_certified_interval
+
+    c = largest_certified_interval(K_nor=10.0, base=DEFAULTS, tol=1e-2)
+    assert c.details["theta_exact"] == lim
+
+
+def test_reproduce_prints_the_mode_iv_limit_once_with_its_tolerance(tmp_path):
+    import re
+    import tomllib
+
+    from hrcmap.analysis import mode_iv_limit
+    from hrcmap.reports import _reproduce
+    from hrcmap.sweeps import example_text, open_run, parse_config, run_sweep
+
+    cfg = tomllib.loads(example_text("zhao2023-fig5"))
+    cfg.pop("simulate")
+    cfg["sweep"]["theta_mod"]["num"] = 41
+    run_sweep(parse_config(cfg), tmp_path / "fig5", progress=False)
+    lim = mode_iv_limit(10.0, base=DEFAULTS)
+    certs = [{"kind": "region", "name": "mode_IV_largest_interval", "status": "certified",
+              "details": {"interval": [math.pi / 2, 1.79], "theta_exact": lim,
+                          "theta_c": 1.9}}]
+    sec = _reproduce._fig5(open_run(tmp_path / "fig5").load(), certs)
+    text = " ".join(t for _, t in sec.paragraphs)
+    assert text.count(f"θ* = {lim:.6f} rad") == 1 and "1e-06 rad" in text
+    # every other mention of the limit is the same value rounded, never a grid estimate
+    mentions = re.findall(r"θ\* = (\d\.\d+)", text)
+    assert len(mentions) == 2 and all(abs(float(m) - lim) < 5e-5 for m in mentions)

@@ -13,6 +13,7 @@ Certificates (design.md 3; re-verified in float64 independently of the solver):
 - :func:`certify_points`, :func:`certify_matrices`, :func:`certify_point`: per point.
 - :func:`common_lyapunov`, :func:`certify_region`, :func:`certify_robust`,
   :func:`largest_certified_interval`, :func:`largest_certified_box`: one P for a family.
+- :func:`mode_iv_limit`: the exact Mode IV stability limit on theta_mod (one value).
 - :func:`certify_switching`, :func:`certify_dwell`, :func:`destabilizing_signal`: switching.
 - :func:`certify_sampled`, :func:`max_stable_period`, :func:`sampled_matrices`: sampled data.
 - :func:`verify_continuous`, :func:`verify_discrete`: the independent re-checks.
@@ -32,6 +33,7 @@ from ._lmi import (
     common_lyapunov,
     largest_certified_box,
     largest_certified_interval,
+    mode_iv_limit,
     verify_continuous,
     verify_discrete,
 )
@@ -53,7 +55,7 @@ from ._stability import (
 __all__ = [
     "CERTIFIED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate", "arc_cover",
     "certify_matrices", "certify_point", "certify_points", "certify_region", "certify_robust",
-    "common_lyapunov", "largest_certified_box", "largest_certified_interval",
+    "common_lyapunov", "largest_certified_box", "largest_certified_interval", "mode_iv_limit",
     "verify_continuous", "verify_discrete", "certify_sampled", "max_stable_period",
     "sampled_matrices", "certify_dwell", "certify_switching", "destabilizing_signal",
     "ANALYSIS_VARIABLES", "analyze", "analyze_point", "char_poly", "critical_theta",

@@ -76,7 +76,7 @@ from ..sim._params import (
     resolve_gains,
     validate_values,
 )
-from ._stability import critical_theta, stiffness_damping
+from ._stability import char_poly, critical_theta, hurwitz, stiffness_damping
 
 __all__ = [
     "CERTIFIED",
@@ -103,6 +103,8 @@ __all__ = [
     "certify_region",
     "certify_robust",
     "exact_theta_boundary",
+    "mode_iv_limit",
+    "THETA_BOUNDARY_TOL",
     "largest_certified_interval",
     "largest_certified_box",
     "spot_check",
@@ -925,33 +927,85 @@ def certify_robust(gains: Mapping[str, Any] | None = None,
 # ------------------------------------------------------------- largest theta_mod interval
 
 
+#: Width (rad) of the final bracket of :func:`exact_theta_boundary`: the exact boundary
+#: lies in [value, value + THETA_BOUNDARY_TOL].
+THETA_BOUNDARY_TOL = 1e-6
+
+
+def _exact_stable(theta, K_nor: float, base: Mapping[str, Any], environment: str):
+    """The exact verdict (Routh-Hurwitz on the characteristic quartic, design.md 1.3, the
+    maps' ``stable``) on the arc K_Rp = K_nor sin(theta), K_Rf = K_nor cos(theta)."""
+    t = np.atleast_1d(np.asarray(theta, dtype=np.float64))
+    cols = _columns({**base, "K_Rp": np.maximum(K_nor * np.sin(t), 0.0),
+                     "K_Rf": K_nor * np.cos(t)})
+    stable, _, _ = hurwitz(*char_poly(*stiffness_damping(CoupledParams(**cols),
+                                                         environment)))
+    return np.asarray(stable, dtype=bool)
+
+
 def exact_theta_boundary(theta_lo: float, theta_hi: float, K_nor: float,
                          base: Mapping[str, Any] | None = None, environment: str = "none",
-                         n_grid: int = 2001) -> float:
-    """The first theta in [theta_lo, theta_hi] at which the nominal model is unstable
-    (eigenvalues on a fine grid, then bisection), or theta_hi if none on the grid."""
+                         n_grid: int = 2001, tol: float = THETA_BOUNDARY_TOL) -> float:
+    """The first loss of exact stability along theta_mod in [theta_lo, theta_hi] at fixed
+    K_nor (Z23 eq. 6; design.md 1.3): the exact verdict on a grid of `n_grid` angles, then
+    bisection on it until the bracket is narrower than `tol`.
+
+    **Arguments:**
+
+    - `theta_lo`, `theta_hi`: the search interval in rad.
+    - `K_nor`: gain magnitude in 1/s^2.
+    - `base`: parameter name -> value for everything else (default None: registered
+      defaults).
+    - `environment`: ``"none"`` (default), ``"spring"`` or ``"wall"`` (out of contact).
+    - `n_grid`: grid points before the bisection (default 2001); a stable window
+      narrower than the grid step can be missed.
+    - `tol`: width of the final bracket in rad (default :data:`THETA_BOUNDARY_TOL`).
+
+    **Returns:** the last stable theta of the bracket (the boundary lies within `tol`
+    above it); `theta_hi` if the grid is stable throughout, `theta_lo` if it is not
+    stable there.
+    """
     base = dict(base or {})
     th = np.linspace(theta_lo, theta_hi, n_grid)
-
-    def unstable(t):
-        t = np.atleast_1d(t)
-        pars = {**base, "K_Rp": np.maximum(K_nor * np.sin(t), 0.0), "K_Rf": K_nor * np.cos(t)}
-        return np.linalg.eigvals(coupled_matrices(pars, environment)).real.max(axis=1) >= 0
-
-    bad = np.flatnonzero(unstable(th))
+    bad = np.flatnonzero(~_exact_stable(th, K_nor, base, environment))
     if bad.size == 0:
         return float(theta_hi)
     k = bad[0]
     if k == 0:
         return float(theta_lo)
     a, b = th[k - 1], th[k]
-    for _ in range(50):
+    while b - a > tol:
         mid = 0.5 * (a + b)
-        if unstable(mid)[0]:
-            b = mid
-        else:
+        if mid <= a or mid >= b:  # float resolution reached
+            break
+        if _exact_stable(mid, K_nor, base, environment)[0]:
             a = mid
+        else:
+            b = mid
     return float(a)
+
+
+def mode_iv_limit(K_nor: float | None = None, base: Mapping[str, Any] | None = None,
+                  environment: str = "none", tol: float = THETA_BOUNDARY_TOL) -> float:
+    """The exact Mode IV stability limit on theta_mod at fixed K_nor: the first theta in
+    [pi/2, pi] where the coupled model loses stability (design.md 1.1, 1.3; at the paper's
+    values and K_Rd = 10 a flutter boundary, Delta_3 = 0, before the paper's theta_c of
+    Z23 eq. 27). The one computation of this number that reports and certificates quote.
+
+    **Arguments:**
+
+    - `K_nor`: gain magnitude in 1/s^2 (default None: its registered default, 10).
+    - `base`: parameter name -> value for everything else (default None: registered
+      defaults, which are the paper's human values with K_Rd = 10).
+    - `environment`: ``"none"`` (default), ``"spring"`` or ``"wall"``.
+    - `tol`: bisection tolerance in rad (default :data:`THETA_BOUNDARY_TOL` = 1e-6).
+
+    **Returns:** theta in rad, stable, with the boundary within `tol` above it (pi if
+    Mode IV is stable throughout).
+    """
+    check_environment(environment)
+    K_nor = POLAR["K_nor"].default if K_nor is None else float(K_nor)
+    return exact_theta_boundary(math.pi / 2, math.pi, K_nor, base, environment, tol=tol)
 
 
 def _bisect_certified(attempt, a: float, b: float, tol: float, trials: list) -> float:

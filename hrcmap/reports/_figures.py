@@ -542,7 +542,7 @@ def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
                        label=f"paper θ_c = {theta_c:.4f}")
         for i, e in enumerate(exact):
             ax.axvline(e, color="k", linewidth=1.2,
-                       label=f"exact limit θ = {e:.4f}" if i == 0 else None)
+                       label=f"exact limit θ ≈ {e:.3f} (grid)" if i == 0 else None)
         if certified_interval is not None:
             ax.axvspan(*certified_interval, color="tab:blue", alpha=0.12,
                        label="certified θ interval")

@@ -204,7 +204,7 @@ def _certificate_notes(certs: list[dict] | None) -> dict[str, str]:
             lo, hi = det["interval"]
             notes.setdefault("mode_iv", []).append(
                 f"{name}: one Lyapunov matrix certifies θ_mod ∈ [{lo:.4f}, {hi:.4f}]"
-                + (f" (exact limit {det['theta_exact']:.4f}, paper θ_c "
+                + (f" (exact limit θ* = {det['theta_exact']:.4f}, paper θ_c "
                    f"{det['theta_c']:.4f})" if "theta_exact" in det and "theta_c" in det
                    else ""))
         elif kind in ("region", "robust"):
@@ -258,15 +258,12 @@ def _exact_K_Rf_limit(K_Rp: float) -> float:
 
 
 def _exact_theta_limit(K_nor=10.0) -> float:
-    """The exact stability limit on θ_mod in Mode IV at the paper's values (bisection)."""
-    from ..analysis import analyze
-    from ..sim import CoupledParams
+    """The exact stability limit on θ_mod in Mode IV at the paper's values: the one value
+    of :func:`hrcmap.analysis.mode_iv_limit` (to ``THETA_BOUNDARY_TOL``), printed with its
+    tolerance in Fig. 5 and referred to elsewhere."""
+    from ..analysis import mode_iv_limit
 
-    th = np.linspace(math.pi / 2, math.pi, 4001)
-    res = analyze(CoupledParams.create(K_nor=K_nor, theta_mod=th, **PAPER_VALUES))
-    st = res["stable"]
-    k = int(np.argmax(~st)) if (~st).any() else len(th) - 1
-    return float((th[k - 1] + th[k]) / 2)
+    return mode_iv_limit(K_nor, base=PAPER_VALUES)
 
 
 # ----------------------------------------------------------------------------- sections
@@ -349,15 +346,18 @@ def _fig5(ds, certs) -> Section:
     thc = float(critical_theta(10.0, 10.0, 30.0))
     fig = theta_figure(ds, key="z23_fig5", title="Fig. 5 — equilibrium against θ_mod "
                        "(K_nor = 10)", theta_c=thc, certified_interval=_certified_interval(certs))
-    exact = fig.data["theta_exact"]
+    from ..analysis._lmi import THETA_BOUNDARY_TOL
+
     th, F = fig.data["theta"], fig.data["force"]
-    lim = float(exact[-1]) if len(exact) else float("nan")
+    lim = _exact_theta_limit()
     below = th < lim
     fmax = np.nanmax(F[below]) if np.isfinite(F[below]).any() else float("nan")
     xr = fig.data["x_R"]
     i2 = int(np.argmin(np.abs(th - 0.0)))
     i1 = int(np.argmin(np.abs(th - math.pi / 2)))
-    text = (f"The exact stability limit is θ_mod = {lim:.4f} rad, {thc - lim:.3f} rad before "
+    text = (f"The exact stability limit is θ* = {lim:.6f} rad (bisection on the exact "
+            f"verdict to {THETA_BOUNDARY_TOL:g} rad; θ* below is this value), "
+            f"{thc - lim:.3f} rad before "
             f"the paper's θ_c = {thc:.4f}: between them the equilibrium of eq. 30 exists but "
             f"is unstable (flutter), so |F_eq| stays bounded ({fmax:.3g} N at most) instead "
             f"of blowing up at θ_c. At θ = {th[i2]:.3g} (Mode II) F_eq = {F[i2]:.2g} N and "
@@ -404,7 +404,8 @@ def _fig6(tr) -> Section:
             f"{float(c.force_peak):.3f} N against F_safe = {F_safe:g} N (re-armed "
             f"{hyst:g} N below). Beyond the paper: the starting Mode IV angle θ_IV = {th4:g} "
             f"has max Re λ = {sa:.3f} 1/s, only {lim - th4:.3f} rad below the exact flutter "
-            f"limit θ = {lim:.4f}: the safety rule also keeps the robot away from it.")
+            f"limit θ* = {lim:.4f} (Fig. 5): the safety rule also keeps the robot away "
+            f"from it.")
     return Section("Fig. 6: safety rule", [
         ("The paper (Fig. 6)", "The robot's reference grows with time in Mode IV; the "
          "interaction force rises and each time it exceeds the critical value the safety "

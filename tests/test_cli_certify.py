@@ -56,8 +56,9 @@ def _model_params(v):
 
 
 def _recheck(rec):
-    """Rebuild every A from the record's vertices and re-check P (plain numpy)."""
-    if rec["status"] != "certified":
+    """Rebuild every A from the record's vertices and re-check P (plain numpy); for a
+    certified_scaled record the vertices are those of the certified (shrunk) box."""
+    if rec["status"] not in ("certified", "certified_scaled"):
         return
     alpha = rec["decay_rate"] or 0.0
     if rec["kind"] == "sampled":
@@ -93,9 +94,22 @@ def test_example_runs_and_records_recheck(cli, tmp_path):
     by = {x["name"]: x for x in recs}
     for rec in recs:
         assert set(rec) >= KEYS
-        assert rec["status"] in ("certified", "not_certified", "solver_failed")
+        assert rec["status"] in ("certified", "certified_scaled", "not_certified",
+                                 "solver_failed")
         assert rec["vertices"]
         _recheck(rec)
+        # certified_scaled exactly when a box search certified less than the whole box
+        scale = rec["details"].get("scale")
+        if rec["details"].get("box_requested"):
+            assert (rec["status"] == "certified_scaled") == (scale is not None and scale < 1)
+    # Mode IV's 50 % human box is certified only on a smaller box: it says so, everywhere
+    iv = by["mode_IV_robust_50pct"]
+    assert iv["status"] == "certified_scaled" and 0 < iv["details"]["scale"] < 1
+    lines = {ln.split()[0]: ln for ln in r.output.splitlines() if ln.strip()}
+    assert "certified_scaled (box × " in lines["mode_IV_robust_50pct"]
+    assert "requested K_Hp [5, 15]" in lines["mode_IV_robust_50pct"]
+    assert by["mode_I_robust_50pct"]["status"] == "certified"
+    assert " only on a smaller box (certified_scaled)" in r.output
     assert by["mode_IV_2.0_flutter"]["status"] == "not_certified"
     d = by["mode_IV_largest_interval"]["details"]
     assert d["interval"][1] <= d["theta_exact"] <= d["theta_c"]

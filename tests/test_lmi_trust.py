@@ -254,3 +254,72 @@ def test_reproduce_prints_the_mode_iv_limit_once_with_its_tolerance(tmp_path):
     # every other mention of the limit is the same value rounded, never a grid estimate
     mentions = re.findall(r"θ\* = (\d\.\d+)", text)
     assert len(mentions) == 2 and all(abs(float(m) - lim) < 5e-5 for m in mentions)
+
+
+# ------------------------------------------- 5. a shrunk robust box says so everywhere
+
+
+def _robust_records():
+    from hrcmap.analysis._lmi_families import example_config, run_config
+
+    cfg = example_config("zhao2023-modes")
+    keep = ("mode_I_robust_50pct", "mode_IV_robust_50pct")
+    cfg["certify"] = {k: v for k, v in cfg["certify"].items() if k in keep}
+    return {r["name"]: r for r in run_config(cfg)}
+
+
+def test_shrunk_robust_box_is_certified_scaled_in_record_and_tables():
+    import types
+
+    import xarray as xr
+
+    from hrcmap.cli.certify import _summary
+    from hrcmap.reports import _document, _reproduce
+
+    recs = _robust_records()
+    iv, one = recs["mode_IV_robust_50pct"], recs["mode_I_robust_50pct"]
+    assert one["status"] == "certified" and one["details"]["scale"] == 1.0
+    assert iv["status"] == "certified_scaled"
+    s = iv["details"]["scale"]
+    assert 0 < s < 1
+    req, got = iv["details"]["box_requested"], iv["details"]["box_certified"]
+    for k, (lo, hi) in req.items():
+        c, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        assert got[k] == pytest.approx([c - s * half, c + s * half], rel=1e-12)
+    # the P truly certifies the stated (shrunk) box: Lyapunov inequality at random points
+    # inside it, with A built here (theta_IV fixed, human parameters sampled)
+    P = np.array(iv["P"])
+    th = iv["vertices"][0]
+    K_Rp, K_Rf = th["K_Rp"], th["K_Rf"]
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        h = {k: rng.uniform(*got[k]) for k in got}
+        A = _A(K_Rp, K_Rf, K_Rd=10.0, **h)
+        L = A.T @ P + P @ A
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] < 0
+    # ... and the requested box is not certified by it: some vertex of the requested box
+    # breaks the inequality (so "certified" would be false)
+    worst = max(np.linalg.eigvalsh(_sym_lyap(_A(K_Rp, K_Rf, **{
+        k: req[k][int(b)] for k, b in zip(req, f"{i:04b}", strict=True)}), P))[-1]
+        for i in range(16))
+    assert worst >= 0
+    # every table: the CLI summary line, the report's families table, the reproduction's
+    line = _summary(iv)
+    assert f"certified_scaled (box × {s:.3g})" in line and "requested K_Hp [5, 15]" in line
+    ctx = types.SimpleNamespace(ds=xr.Dataset(), swept=False, certificates=[one, iv])
+    (sec,) = _document._certificate_sections(ctx)
+    rows = {r[0]: r for r in sec.tables[0].rows}
+    assert rows["mode_IV_robust_50pct"][2] == f"certified_scaled (box × {s:.3g})"
+    assert "requested K_Hp [5, 15]" in rows["mode_IV_robust_50pct"][-1]
+    assert rows["mode_I_robust_50pct"][2] == "certified"
+    (bsec,) = _reproduce._beyond([one, iv])
+    brows = {r[0]: r for r in bsec.tables[0].rows}
+    assert brows["mode_IV_robust_50pct"][2] == f"certified_scaled (box × {s:.3g})"
+    text = " ".join(t for _, t in bsec.paragraphs)
+    assert "mode_IV_robust_50pct: certified_scaled" in text
+    assert "mode_IV_robust_50pct: certified " not in text
+
+
+def _sym_lyap(A, P):
+    L = A.T @ P + P @ A
+    return 0.5 * (L + L.T)

@@ -21,6 +21,7 @@ Certificates (design.md 3; re-verified in float64 independently of the solver):
 
 from ._lmi import (
     CERTIFIED,
+    CERTIFIED_SCALED,
     NOT_CERTIFIED,
     SOLVER_FAILED,
     Certificate,
@@ -53,7 +54,7 @@ from ._stability import (
 )
 
 __all__ = [
-    "CERTIFIED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate", "arc_cover",
+    "CERTIFIED", "CERTIFIED_SCALED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate", "arc_cover",
     "certify_matrices", "certify_point", "certify_points", "certify_region", "certify_robust",
     "common_lyapunov", "largest_certified_box", "largest_certified_interval", "mode_iv_limit",
     "verify_continuous", "verify_discrete", "certify_sampled", "max_stable_period",

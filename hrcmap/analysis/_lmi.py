@@ -80,6 +80,7 @@ from ._stability import char_poly, critical_theta, hurwitz, stiffness_damping
 
 __all__ = [
     "CERTIFIED",
+    "CERTIFIED_SCALED",
     "NOT_CERTIFIED",
     "SOLVER_FAILED",
     "STATUS_CODES",
@@ -111,6 +112,10 @@ __all__ = [
 ]
 
 CERTIFIED, NOT_CERTIFIED, SOLVER_FAILED = "certified", "not_certified", "solver_failed"
+#: Status of a :func:`largest_certified_box` record whose P certifies only the requested box
+#: shrunk about its centre (``details["scale"]`` < 1, ``details["box_certified"]``): never
+#: reported as plain ``certified``, which would claim the requested box.
+CERTIFIED_SCALED = "certified_scaled"
 #: Integer codes of the statuses (used in per-point arrays).
 STATUS_CODES = {CERTIFIED: 0, NOT_CERTIFIED: 1, SOLVER_FAILED: 2}
 
@@ -158,7 +163,8 @@ class Verification:
 class Certificate:
     """One certificate (or the record of a failed attempt).
 
-    **Fields:** ``status`` (``certified`` / ``not_certified`` / ``solver_failed``),
+    **Fields:** ``status`` (``certified`` / ``not_certified`` / ``solver_failed``, or
+    ``certified_scaled`` from :func:`largest_certified_box`: certified on a smaller box only),
     ``solver_status`` (cvxpy's own status, or ``closed_form`` / ``not_attempted: ...``),
     ``P`` (scaled to lambda_max = 1; a list for mode-wise matrices; ``None`` if none),
     ``decay_rate`` (verified alpha), ``margins`` (see :class:`Verification`),
@@ -1115,8 +1121,10 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
 
     The gain set (`theta_mod`/`K_nor`, or K_Rp/K_Rf given as numbers) is kept whole.
     ``details`` holds ``scale`` (s, None if not even the centre is certified),
-    ``box_certified`` (the certified intervals) and the trials; the certificate is the
-    one of the certified box, with its decay rate.
+    ``box_requested``, ``box_certified`` (the certified intervals) and the trials; the
+    certificate is the one of the certified box, with its decay rate. Its status is
+    ``certified`` only when the whole requested box is (s = 1); for 0 <= s < 1 it is
+    :data:`CERTIFIED_SCALED`, with a note naming the certified box.
 
     **Arguments:**
 
@@ -1162,6 +1170,11 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
             c = c0
     cert = c if best is None else attempt(best, True)
     cert.wall_time = time.perf_counter() - t0
+    if best is not None and best < 1.0 and cert.certified:
+        cert.status = CERTIFIED_SCALED
+        cert.notes.append(f"certified only on the requested box shrunk about its centre to "
+                          f"scale {best:.3g} (details.box_certified); the requested box "
+                          f"(details.box_requested) is not certified")
     cert.details.update({"scale": best, "box_requested": {k: list(v) for k, v in ranges.items()},
                          "box_certified": None if best is None else shrunk(best),
                          "tol": tol, "trials": [[float(s), st] for s, st in trials]})

@@ -42,6 +42,8 @@ from ..sim._coupled import check_environment
 from ..sim._params import PARAMETERS, POLAR, validate_values
 from ._lmi import (
     A_PARAMETERS,
+    CERTIFIED,
+    CERTIFIED_SCALED,
     ENV_PARAMETERS,
     GAIN_PARAMETERS,
     HUMAN_PARAMETERS,
@@ -56,7 +58,7 @@ from ._lmi_sampled import LAWS, certify_sampled
 from ._lmi_switch import MODE_THETA, _mode_number, certify_dwell, certify_switching
 
 __all__ = ["KINDS", "EXAMPLES", "parse_config", "run_config", "certificate_record",
-           "example_config"]
+           "example_config", "status_text", "box_text"]
 
 KINDS = ("region", "robust", "switching", "dwell", "sampled")
 #: Top-level tables: [sweep]/[simulate] of a sweep config are accepted and ignored.
@@ -306,7 +308,7 @@ def _parse_family(name: str, spec: Mapping[str, Any], base, switch, env) -> Fami
 
 
 def _spot(c: Certificate, box, th, kn, base, env):
-    if c.certified and c.P is not None:
+    if c.status in (CERTIFIED, CERTIFIED_SCALED) and c.P is not None:
         c.details["spot_check"] = spot_check(box, c.P, theta_mod=th, K_nor=kn, base=base,
                                              alpha=c.decay_rate or 0.0, environment=env)
 
@@ -365,6 +367,44 @@ def certificate_record(name: str, kind: str, cert: Certificate) -> dict[str, Any
         "notes": cert.notes,
         "details": cert.details,
     })
+
+
+def status_text(rec: Mapping[str, Any]) -> str:
+    """A record's status as every table prints it: the status itself and, for
+    ``certified_scaled`` (a robust box certified only after shrinking), the scale of the
+    certified box, e.g. ``certified_scaled (box × 0.223)``.
+
+    **Arguments:** `rec`: one record of :func:`certificate_record` (a dict).
+
+    **Returns:** the cell text.
+    """
+    st = str(rec.get("status", ""))
+    scale = (rec.get("details") or {}).get("scale")
+    if st == CERTIFIED_SCALED and scale is not None:
+        return f"{st} (box × {scale:.3g})"
+    return st
+
+
+def _intervals(box: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k} [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in box.items())
+
+
+def box_text(rec: Mapping[str, Any]) -> str:
+    """The requested and the certified box of a box-search record, for tables and
+    sentences: ``requested K_Hp [5, 15], ...; certified K_Hp [8.89, 11.1], ...`` (or
+    ``...; none certified``); empty for records without a box search.
+
+    **Arguments:** `rec`: one record of :func:`certificate_record` (a dict).
+
+    **Returns:** the text.
+    """
+    det = rec.get("details") or {}
+    req = det.get("box_requested")
+    if not req:
+        return ""
+    got = det.get("box_certified")
+    return (f"requested {_intervals(req)}; "
+            + (f"certified {_intervals(got)}" if got else "none certified"))
 
 
 def run_config(config: Mapping[str, Any], progress=None) -> list[dict[str, Any]]:

@@ -76,7 +76,9 @@ def _parse_periods(text: str | None):
 
 
 def _summary(rec: dict) -> str:
-    parts = [f"{rec['name']:<32} {rec['kind']:<9} {rec['status']:<13}"]
+    from ..analysis._lmi_families import box_text, status_text
+
+    parts = [f"{rec['name']:<32} {rec['kind']:<9} {status_text(rec):<13}"]
     if rec.get("decay_rate") is not None:
         parts.append(f"decay {rec['decay_rate']:.4g}/s")
     if rec.get("dwell_time") is not None:
@@ -85,8 +87,8 @@ def _summary(rec: dict) -> str:
     if d.get("interval"):
         parts.append(f"theta in [{d['interval'][0]:.4f}, {d['interval'][1]:.4f}] "
                      f"(exact {d['theta_exact']:.4f}, paper {d['theta_c']:.4f})")
-    if d.get("scale") is not None:
-        parts.append(f"box scale {d['scale']:.3f}")
+    if d.get("box_requested"):
+        parts.append(box_text(rec))
     if rec.get("period") is not None:
         hbar = d.get("max_stable_period")
         parts.append(f"h {rec['period']:.4g} s, max stable h "
@@ -135,4 +137,7 @@ def command(source, out, example, periods, law, quiet):
     target = _write_atomic(out, records)
     if not quiet:
         n_ok = sum(r["status"] == "certified" for r in records)
-        click.echo(f"{n_ok}/{len(records)} families certified; wrote {target}")
+        n_sc = sum(r["status"] == "certified_scaled" for r in records)
+        click.echo(f"{n_ok}/{len(records)} families certified"
+                   + (f", {n_sc} only on a smaller box (certified_scaled)" if n_sc else "")
+                   + f"; wrote {target}")

@@ -478,6 +478,8 @@ def _num(v, digits=4) -> str:
 
 
 def _certificate_sections(ctx: RunContext) -> list[Section]:
+    from ..analysis._lmi_families import box_text, status_text
+
     ds = ctx.ds
     out = []
     if "certified" in ds and ctx.swept:
@@ -499,9 +501,12 @@ def _certificate_sections(ctx: RunContext) -> list[Section]:
             note = r.get("notes") or ""
             if isinstance(note, list):
                 note = "; ".join(map(str, note))
+            box = box_text(r)  # a robust box search: what was asked, what was certified
+            note = f"{box}; {note}" if box else note
             rows.append([str(r.get("name", "")), str(r.get("kind", "")),
-                         str(r.get("status", "")), _num(r.get("decay_rate")),
-                         _num(r.get("dwell_time")), _num(r.get("period")), str(note)[:80]])
+                         status_text(r), _num(r.get("decay_rate")),
+                         _num(r.get("dwell_time")), _num(r.get("period")),
+                         str(note)[:80 + len(box)]])
         out.append(Section("Certificate families", [
             ("", "Families of certificates.json (hrcmap certify): per mode, robust over a "
                  "box of human parameters, under switching (common P or dwell time), "

@@ -196,6 +196,8 @@ def _certificate_notes(certs: list[dict] | None) -> dict[str, str]:
     ``switching``, ``sampled``); empty when there are none."""
     if not certs:
         return {}
+    from ..analysis._lmi_families import box_text, status_text
+
     notes: dict[str, list[str]] = {}
     for r in certs:
         kind, name, status = r.get("kind"), r.get("name", "?"), r.get("status", "?")
@@ -208,7 +210,9 @@ def _certificate_notes(certs: list[dict] | None) -> dict[str, str]:
                    f"{det['theta_c']:.4f})" if "theta_exact" in det and "theta_c" in det
                    else ""))
         elif kind in ("region", "robust"):
-            notes.setdefault("modes", []).append(f"{name}: {status}")
+            box = box_text(r)
+            notes.setdefault("modes", []).append(
+                f"{name}: {status_text(r)}" + (f" ({box})" if box else ""))
         elif kind in ("switching", "dwell"):
             dwell = r.get("dwell_time")
             notes.setdefault("switching", []).append(
@@ -550,7 +554,9 @@ def _beyond(certs) -> list[Section]:
     if not notes:
         return []
     paras = [(k.replace("_", " ").capitalize(), v) for k, v in notes.items()]
-    rows = [[str(r.get("name", "")), str(r.get("kind", "")), str(r.get("status", "")),
+    from ..analysis._lmi_families import status_text
+
+    rows = [[str(r.get("name", "")), str(r.get("kind", "")), status_text(r),
              "—" if r.get("decay_rate") is None else f"{r['decay_rate']:.4g}",
              "—" if r.get("dwell_time") is None else f"{r['dwell_time']:.4g}",
              "—" if r.get("period") is None else f"{r['period']:.4g}"] for r in certs]

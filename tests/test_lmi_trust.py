@@ -323,3 +323,46 @@ def test_shrunk_robust_box_is_certified_scaled_in_record_and_tables():
 def _sym_lyap(A, P):
     L = A.T @ P + P @ A
     return 0.5 * (L + L.T)
+
+
+# ------------------------------------------- 4. the stated annular sector is certified
+
+
+def test_arc_certificates_hold_on_the_stated_annular_sector():
+    from scipy.spatial import ConvexHull
+
+    from hrcmap.analysis import certify_region
+    from hrcmap.sim._params import PARAMETERS
+
+    eps = PARAMETERS["eps"].default
+    rng = np.random.default_rng(4)
+    cases = [  # (theta_mod, K_nor): Mode II, Mode IV near its limit, a real sector
+        ([0.0, eps], 10.0),
+        ([math.pi / 2, 1.75], 10.0),
+        ([math.pi / 2, 1.7], [9.0, 11.0]),
+        ([eps, math.pi / 2 - eps], [5.0, 10.0]),
+    ]
+    for th, kn in cases:
+        c = certify_region(theta_mod=th, K_nor=kn, base=DEFAULTS)
+        assert c.certified, (th, kn)
+        cs = c.details["certified_set"]
+        klo, khi = (kn, kn) if np.isscalar(kn) else kn
+        assert cs == {"K_nor": [klo, khi], "theta_mod": th}
+        assert any("certified set: K_nor in" in n for n in c.notes)
+        assert not any("beyond K_nor are covered" in n for n in c.notes)
+        # 3000 points of the stated sector, the ends of the arc and its outer rim included
+        n = 3000
+        t = np.r_[rng.uniform(*th, n - 4), th[0], th[1], th[0], th[1]]
+        r = np.r_[rng.uniform(klo, khi, n - 4), khi, khi, klo, klo]
+        P, a = np.array(c.P), c.decay_rate
+        for rr, tt in zip(r, t, strict=True):
+            A = _A(max(rr * math.sin(tt), 0.0), rr * math.cos(tt), **DEFAULTS)
+            L = A.T @ P + P @ A + 2 * a * P
+            assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] < 0, (th, kn, rr, tt)
+        # the sector lies in the convex hull of the gain vertices that were certified
+        V = np.unique(np.array([[v["K_Rp"], v["K_Rf"]] for v in c.vertices]), axis=0)
+        pts = np.c_[r * np.sin(t), r * np.cos(t)]
+        hull = ConvexHull(V)
+        scale = np.abs(V).max()
+        assert np.all(hull.equations[:, :2] @ pts.T + hull.equations[:, 2:]
+                      <= 1e-12 * scale)

@@ -33,10 +33,15 @@ a polytope in (K_Rp, K_Rf) times a box in the rest, because the expression is af
 **theta_mod intervals.** K_Rp = K_nor sin(theta), K_Rf = K_nor cos(theta) is an arc, not
 a box. :func:`arc_cover` replaces it by the circumscribed polygon (the arc's end points and
 the intersections of the tangents at the ends of equal sub-arcs), which contains the arc
-and its chord region; certifying the polygon's vertices certifies the arc. The cover
-also contains gains up to ``max_overshoot`` beyond K_nor, so it is slightly
-conservative. An interval of K_nor too gives the polygons at both radii (an annular
-sector lies in their convex hull).
+and its chord region; certifying the polygon's vertices certifies the arc. An interval
+of K_nor gives the polygons at both radii: every point r u(theta) of the annular sector
+is a convex combination of K_lo u(theta) and K_hi u(theta), which lie in the two
+polygons, so the sector lies in their convex hull. **The certified set** is exactly that
+annular sector K_nor in [K_lo, K_hi] x theta_mod in [theta_lo, theta_hi] (an arc when
+K_nor is one number), stated in ``details["certified_set"]``. The polygon pokes up to
+``max_overshoot`` beyond the circle only between the arc's ends (its end vertices lie on
+the circle), so no gain beyond K_hi is claimed: a user who wants a margin in K_nor gives
+K_nor = [lo, hi].
 
 **Normalisation of the SDPs.** The constraints are homogeneous in P, so strict
 feasibility is equivalent to feasibility of P >= I, A_k^T P + P A_k + 2 alpha P <= -I
@@ -858,8 +863,10 @@ def _matrices_of(vertices, environment):
 _REGION_NOTE = ("quadratic stability of the linear model: one P for every parameter value "
                 "in the set, fixed or slowly or arbitrarily time-varying within it; it does "
                 "not cover the wall environment in contact, saturation, sampling or delays")
-_ARC_NOTE = ("theta_mod interval replaced by a polygon containing the arc (gains up to "
-             "{:.2%} beyond K_nor are covered too)")
+_ARC_NOTE = ("certified set: K_nor in [{:.6g}, {:.6g}] x theta_mod in [{:.6g}, {:.6g}] rad "
+             "(an annular sector; an arc when K_nor is one value), inside the convex hull "
+             "of the certified polygon's vertices; no gain beyond that K_nor range is "
+             "claimed")
 
 
 def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_nor=None,
@@ -891,7 +898,9 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
     - `field`: prefix of the field named in an :class:`InputError` (default
       ``"region"``, the configuration section).
 
-    **Returns:** :class:`Certificate` whose ``vertices`` list every vertex checked.
+    **Returns:** :class:`Certificate` whose ``vertices`` list every vertex checked; with
+    `theta_mod` or `K_nor`, ``details["certified_set"]`` is the annular sector certified,
+    ``{"K_nor": [lo, hi], "theta_mod": [lo, hi]}`` (module docstring).
     """
     check_environment(environment)
     verts = family_vertices(box, theta_mod=theta_mod, K_nor=K_nor, base=base,
@@ -899,8 +908,13 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
     cert = common_lyapunov(_matrices_of(verts, environment), maximize_decay=maximize_decay,
                            rtol=rtol, vertices=verts)
     cert.notes.append(_REGION_NOTE)
-    if theta_mod is not None:
-        cert.notes.append(_ARC_NOTE.format(max_overshoot))
+    if theta_mod is not None or K_nor is not None:
+        th = _interval("theta_mod", POLAR["theta_mod"].default if theta_mod is None
+                       else theta_mod, f"{field}.theta_mod")
+        kn = _interval("K_nor", POLAR["K_nor"].default if K_nor is None else K_nor,
+                       f"{field}.K_nor")
+        cert.details["certified_set"] = {"K_nor": list(kn), "theta_mod": list(th)}
+        cert.notes.append(_ARC_NOTE.format(*kn, *th))
     return cert
 
 

@@ -138,6 +138,8 @@ BAD = {
     "bad_model": ('[model]\nK_Hpp = 1.0\n[certify.a]\nkind = "region"\nK_Rp = [1, 2]\n',
                   "unknown parameter"),
     "human_in_region": ('[certify.a]\nkind = "region"\nK_Hp = [1.0, 2.0]\n', "robust"),
+    "negative_damping": ('[certify.a]\nkind = "sampled"\nperiod = 0.01\nlaw = "velocity"\n'
+                         'd_v = -0.1\n', "d_v"),
     "late_bad_family": ('[certify.a]\nkind = "region"\nK_Rp = [1.0, 2.0]\n'
                         '[certify.b]\nkind = "sampled"\nperiod = -1.0\n', "positive"),
 }

@@ -18,10 +18,10 @@ pessimistic):
   velocity servo (x_R' = u_k over the period, so the measured v_R,k = u_{k-1}) and the
   human continuous. K_Rp = k sin(theta) (1/s) and K_Rf = k cos(theta) (m/(N s)) are the
   point's gains reinterpreted as velocity gains; d_v defaults to 0 (the paper gives
-  none). State [x_R, x_H, v_H, u_{k-1}]; the term -d_v u_{k-1} puts a pole near -d_v,
-  so d_v >= 1 is never Schur stable (a result, not an input error). Its continuous
-  counterpart (:func:`velocity_law_continuous`) solves the algebraic loop exactly and can
-  call stable what the sampled loop makes chatter: with the hand's damping
+  none). State [x_R, x_H, v_H, u_{k-1}]; the term -d_v u_{k-1} puts a pole near -d_v at
+  small h, so d_v >= 1 is not Schur stable there (a result, not an input error). Its
+  continuous counterpart (:func:`velocity_law_continuous`) solves the algebraic loop
+  exactly and can call stable what the sampled loop makes chatter: with the hand's damping
   b_h = K_Hd / K_Hf (N s/m) in the loop, the per-sample loop gain is about
   K_Rf b_h (reported as ``loop_gain``; None for K_Hf = 0, a hand that does not yield
   to force), and the hand-robot spring adds h K_Rf K_HR.

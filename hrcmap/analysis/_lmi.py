@@ -33,10 +33,15 @@ a polytope in (K_Rp, K_Rf) times a box in the rest, because the expression is af
 **theta_mod intervals.** K_Rp = K_nor sin(theta), K_Rf = K_nor cos(theta) is an arc, not
 a box. :func:`arc_cover` replaces it by the circumscribed polygon (the arc's end points and
 the intersections of the tangents at the ends of equal sub-arcs), which contains the arc
-and its chord region; certifying the polygon's vertices certifies the arc. The cover
-also contains gains up to ``max_overshoot`` beyond K_nor, so it is slightly
-conservative. An interval of K_nor too gives the polygons at both radii (an annular
-sector lies in their convex hull).
+and its chord region; certifying the polygon's vertices certifies the arc. An interval
+of K_nor gives the polygons at both radii: every point r u(theta) of the annular sector
+is a convex combination of K_lo u(theta) and K_hi u(theta), which lie in the two
+polygons, so the sector lies in their convex hull. **The certified set** is exactly that
+annular sector K_nor in [K_lo, K_hi] x theta_mod in [theta_lo, theta_hi] (an arc when
+K_nor is one number), stated in ``details["certified_set"]``. The polygon pokes up to
+``max_overshoot`` beyond the circle only between the arc's ends (its end vertices lie on
+the circle), so no gain beyond K_hi is claimed: a user who wants a margin in K_nor gives
+K_nor = [lo, hi].
 
 **Normalisation of the SDPs.** The constraints are homogeneous in P, so strict
 feasibility is equivalent to feasibility of P >= I, A_k^T P + P A_k + 2 alpha P <= -I
@@ -76,10 +81,11 @@ from ..sim._params import (
     resolve_gains,
     validate_values,
 )
-from ._stability import critical_theta, stiffness_damping
+from ._stability import char_poly, critical_theta, hurwitz, stiffness_damping
 
 __all__ = [
     "CERTIFIED",
+    "CERTIFIED_SCALED",
     "NOT_CERTIFIED",
     "SOLVER_FAILED",
     "STATUS_CODES",
@@ -103,12 +109,18 @@ __all__ = [
     "certify_region",
     "certify_robust",
     "exact_theta_boundary",
+    "mode_iv_limit",
+    "THETA_BOUNDARY_TOL",
     "largest_certified_interval",
     "largest_certified_box",
     "spot_check",
 ]
 
 CERTIFIED, NOT_CERTIFIED, SOLVER_FAILED = "certified", "not_certified", "solver_failed"
+#: Status of a :func:`largest_certified_box` record whose P certifies only the requested box
+#: shrunk about its centre (``details["scale"]`` < 1, ``details["box_certified"]``): never
+#: reported as plain ``certified``, which would claim the requested box.
+CERTIFIED_SCALED = "certified_scaled"
 #: Integer codes of the statuses (used in per-point arrays).
 STATUS_CODES = {CERTIFIED: 0, NOT_CERTIFIED: 1, SOLVER_FAILED: 2}
 
@@ -156,7 +168,8 @@ class Verification:
 class Certificate:
     """One certificate (or the record of a failed attempt).
 
-    **Fields:** ``status`` (``certified`` / ``not_certified`` / ``solver_failed``),
+    **Fields:** ``status`` (``certified`` / ``not_certified`` / ``solver_failed``, or
+    ``certified_scaled`` from :func:`largest_certified_box`: certified on a smaller box only),
     ``solver_status`` (cvxpy's own status, or ``closed_form`` / ``not_attempted: ...``),
     ``P`` (scaled to lambda_max = 1; a list for mode-wise matrices; ``None`` if none),
     ``decay_rate`` (verified alpha), ``margins`` (see :class:`Verification`),
@@ -299,15 +312,65 @@ def _batched_solve(K, b):
 
 
 def _normalise(P):
-    """Symmetrise and scale to lambda_max = 1 (batched over leading axes)."""
+    """Symmetrise and scale to lambda_max = 1 (batched over leading axes); NaN where P is
+    not finite (a singular Lyapunov system at a marginal point) or has no positive
+    eigenvalue."""
     P = _sym(np.asarray(P, dtype=np.float64))
-    top = np.linalg.eigvalsh(P)[..., -1]
+    finite = np.all(np.isfinite(P), axis=(-2, -1))
+    # eigvalsh raises "Eigenvalues did not converge" on a NaN matrix: only finite ones.
+    top = np.linalg.eigvalsh(np.where(finite[..., None, None], P, 0.0))[..., -1]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return P / np.where(top > 0, top, np.nan)[..., None, None]
+        return P / np.where(finite & (top > 0), top, np.nan)[..., None, None]
+
+
+def _spectral_radius(M):
+    """max |lambda| per matrix of a stack; inf where a matrix is not finite (an overflowed
+    matrix exponential) instead of numpy's LinAlgError."""
+    M = np.asarray(M, dtype=np.float64)
+    finite = np.all(np.isfinite(M), axis=(-2, -1))
+    rho = np.abs(np.linalg.eigvals(np.where(finite[..., None, None], M, 0.0))).max(axis=-1)
+    return np.where(finite, rho, np.inf)
 
 
 def _spec_norm(A):
     return np.linalg.norm(A, ord=2, axis=(-2, -1))
+
+
+def _continuous_check(P, A, alpha=0.0, rtol: float = RTOL):
+    """The one float64 test of the continuous Lyapunov inequality, batched: P (..., n, n),
+    already scaled to lambda_max = 1, on A (..., n, n) (broadcast), decay rate alpha
+    (scalar or (...,)). Passes where lambda_min(P) > rtol and lambda_max(A^T P + P A +
+    2 alpha P) < -rtol (2 |A|_2 + 2 |alpha|) (the thresholds of the module docstring).
+    **Returns:** ``(ok, pmin, lmax, tol)`` arrays; ok is False where P is not finite."""
+    P = np.asarray(P, dtype=np.float64)
+    A = np.asarray(A, dtype=np.float64)
+    alpha = np.asarray(alpha, dtype=np.float64)
+    finite = np.all(np.isfinite(P), axis=(-2, -1))
+    Ps = np.where(finite[..., None, None], P, np.eye(P.shape[-1]))
+    pmin = np.linalg.eigvalsh(Ps)[..., 0]
+    M = np.swapaxes(A, -1, -2) @ Ps
+    lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, -1, -2)
+                                   + 2.0 * alpha[..., None, None] * Ps))[..., -1]
+    tol = rtol * (2.0 * _spec_norm(A) + 2.0 * np.abs(alpha))
+    return finite & (pmin > rtol) & (lmax < -tol), pmin, lmax, tol
+
+
+def _discrete_check(P, Ad, rtol: float = RTOL, P_next=None):
+    """The one float64 test of the discrete Lyapunov inequality, batched like
+    :func:`_continuous_check`: lambda_min(P) > rtol and lambda_max(Ad^T P_next Ad - P) <
+    -rtol (|Ad|_2^2 + 1), P_next = P unless given (a switch i -> j of a dwell-time
+    certificate). **Returns:** ``(ok, pmin, lmax, tol)``."""
+    P = np.asarray(P, dtype=np.float64)
+    Ad = np.asarray(Ad, dtype=np.float64)
+    Pj = P if P_next is None else np.asarray(P_next, dtype=np.float64)
+    finite = np.all(np.isfinite(P), axis=(-2, -1)) & np.all(np.isfinite(Pj), axis=(-2, -1))
+    eye = np.eye(P.shape[-1])
+    Ps = np.where(finite[..., None, None], P, eye)
+    Pjs = np.where(finite[..., None, None], Pj, eye)
+    pmin = np.linalg.eigvalsh(Ps)[..., 0]
+    lmax = np.linalg.eigvalsh(_sym(np.swapaxes(Ad, -1, -2) @ Pjs @ Ad - Ps))[..., -1]
+    tol = rtol * (_spec_norm(Ad) ** 2 + 1.0)
+    return finite & (pmin > rtol) & (lmax < -tol), pmin, lmax, tol
 
 
 def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
@@ -337,13 +400,9 @@ def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
     As = np.asarray(matrices, dtype=np.float64).reshape(-1, *Pn.shape)
     if not np.all(np.isfinite(Pn)):
         return Verification(False, math.nan, [math.nan] * len(As), [math.nan] * len(As), rtol)
-    pmin = float(np.linalg.eigvalsh(Pn)[0])
-    M = np.swapaxes(As, 1, 2) @ Pn
-    L = _sym(M + np.swapaxes(M, 1, 2) + 2.0 * alpha * Pn)
-    lmax = np.linalg.eigvalsh(L)[:, -1]
-    tol = rtol * (2.0 * _spec_norm(As) + 2.0 * abs(alpha))
-    ok = bool(pmin > rtol and np.all(lmax < -tol))
-    return Verification(ok, pmin, [float(x) for x in lmax], [float(t) for t in tol], rtol)
+    ok, pmin, lmax, tol = _continuous_check(Pn[None], As, alpha, rtol)
+    return Verification(bool(np.all(ok)), float(pmin[0]), [float(x) for x in lmax],
+                        [float(t) for t in tol], rtol)
 
 
 def verify_discrete(P, matrices: Sequence[np.ndarray], rtol: float = RTOL) -> Verification:
@@ -366,12 +425,9 @@ def verify_discrete(P, matrices: Sequence[np.ndarray], rtol: float = RTOL) -> Ve
     if not np.all(np.isfinite(Pn)):
         return Verification(False, math.nan, [math.nan] * len(Ads), [math.nan] * len(Ads),
                             rtol)
-    pmin = float(np.linalg.eigvalsh(Pn)[0])
-    L = _sym(np.swapaxes(Ads, 1, 2) @ Pn @ Ads - Pn)
-    lmax = np.linalg.eigvalsh(L)[:, -1]
-    tol = rtol * (_spec_norm(Ads) ** 2 + 1.0)
-    ok = bool(pmin > rtol and np.all(lmax < -tol))
-    return Verification(ok, pmin, [float(x) for x in lmax], [float(t) for t in tol], rtol)
+    ok, pmin, lmax, tol = _discrete_check(Pn[None], Ads, rtol)
+    return Verification(bool(np.all(ok)), float(pmin[0]), [float(x) for x in lmax],
+                        [float(t) for t in tol], rtol)
 
 
 def achieved_decay(P, matrices: Sequence[np.ndarray]) -> float:
@@ -430,20 +486,12 @@ def certify_matrices(A: np.ndarray, backoff: float = 1e-3, rtol: float = RTOL) -
     out["status"][~finite] = STATUS_CODES[SOLVER_FAILED]
     todo = np.flatnonzero(finite & (bound > 0))
     eye = np.eye(n)
-    norms = _spec_norm(Af)
     for frac in (1.0 - backoff, 0.5, 0.0):
         if todo.size == 0:
             break
         alpha = frac * bound[todo]
-        As = Af[todo] + alpha[:, None, None] * eye
-        P = _normalise(lyapunov_batch(As))
-        good = np.all(np.isfinite(P), axis=(1, 2))
-        Ps = np.where(good[:, None, None], P, eye)
-        pmin = np.linalg.eigvalsh(Ps)[:, 0]
-        M = np.swapaxes(As, 1, 2) @ Ps  # A^T P + alpha P
-        lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, 1, 2)))[:, -1]
-        tol = rtol * (2.0 * norms[todo] + 2.0 * np.abs(alpha))
-        ok = good & (pmin > rtol) & (lmax < -tol)
+        P = _normalise(lyapunov_batch(Af[todo] + alpha[:, None, None] * eye))
+        ok, pmin, lmax, _ = _continuous_check(P, Af[todo], alpha, rtol)
         idx = todo[ok]
         out["certified"][idx] = True
         out["status"][idx] = STATUS_CODES[CERTIFIED]
@@ -815,8 +863,10 @@ def _matrices_of(vertices, environment):
 _REGION_NOTE = ("quadratic stability of the linear model: one P for every parameter value "
                 "in the set, fixed or slowly or arbitrarily time-varying within it; it does "
                 "not cover the wall environment in contact, saturation, sampling or delays")
-_ARC_NOTE = ("theta_mod interval replaced by a polygon containing the arc (gains up to "
-             "{:.2%} beyond K_nor are covered too)")
+_ARC_NOTE = ("certified set: K_nor in [{:.6g}, {:.6g}] x theta_mod in [{:.6g}, {:.6g}] rad "
+             "(an annular sector; an arc when K_nor is one value), inside the convex hull "
+             "of the certified polygon's vertices; no gain beyond that K_nor range is "
+             "claimed")
 
 
 def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_nor=None,
@@ -848,7 +898,9 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
     - `field`: prefix of the field named in an :class:`InputError` (default
       ``"region"``, the configuration section).
 
-    **Returns:** :class:`Certificate` whose ``vertices`` list every vertex checked.
+    **Returns:** :class:`Certificate` whose ``vertices`` list every vertex checked; with
+    `theta_mod` or `K_nor`, ``details["certified_set"]`` is the annular sector certified,
+    ``{"K_nor": [lo, hi], "theta_mod": [lo, hi]}`` (module docstring).
     """
     check_environment(environment)
     verts = family_vertices(box, theta_mod=theta_mod, K_nor=K_nor, base=base,
@@ -856,8 +908,13 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
     cert = common_lyapunov(_matrices_of(verts, environment), maximize_decay=maximize_decay,
                            rtol=rtol, vertices=verts)
     cert.notes.append(_REGION_NOTE)
-    if theta_mod is not None:
-        cert.notes.append(_ARC_NOTE.format(max_overshoot))
+    if theta_mod is not None or K_nor is not None:
+        th = _interval("theta_mod", POLAR["theta_mod"].default if theta_mod is None
+                       else theta_mod, f"{field}.theta_mod")
+        kn = _interval("K_nor", POLAR["K_nor"].default if K_nor is None else K_nor,
+                       f"{field}.K_nor")
+        cert.details["certified_set"] = {"K_nor": list(kn), "theta_mod": list(th)}
+        cert.notes.append(_ARC_NOTE.format(*kn, *th))
     return cert
 
 
@@ -890,33 +947,85 @@ def certify_robust(gains: Mapping[str, Any] | None = None,
 # ------------------------------------------------------------- largest theta_mod interval
 
 
+#: Width (rad) of the final bracket of :func:`exact_theta_boundary`: the exact boundary
+#: lies in [value, value + THETA_BOUNDARY_TOL].
+THETA_BOUNDARY_TOL = 1e-6
+
+
+def _exact_stable(theta, K_nor: float, base: Mapping[str, Any], environment: str):
+    """The exact verdict (Routh-Hurwitz on the characteristic quartic, design.md 1.3, the
+    maps' ``stable``) on the arc K_Rp = K_nor sin(theta), K_Rf = K_nor cos(theta)."""
+    t = np.atleast_1d(np.asarray(theta, dtype=np.float64))
+    cols = _columns({**base, "K_Rp": np.maximum(K_nor * np.sin(t), 0.0),
+                     "K_Rf": K_nor * np.cos(t)})
+    stable, _, _ = hurwitz(*char_poly(*stiffness_damping(CoupledParams(**cols),
+                                                         environment)))
+    return np.asarray(stable, dtype=bool)
+
+
 def exact_theta_boundary(theta_lo: float, theta_hi: float, K_nor: float,
                          base: Mapping[str, Any] | None = None, environment: str = "none",
-                         n_grid: int = 2001) -> float:
-    """The first theta in [theta_lo, theta_hi] at which the nominal model is unstable
-    (eigenvalues on a fine grid, then bisection), or theta_hi if none on the grid."""
+                         n_grid: int = 2001, tol: float = THETA_BOUNDARY_TOL) -> float:
+    """The first loss of exact stability along theta_mod in [theta_lo, theta_hi] at fixed
+    K_nor (Z23 eq. 6; design.md 1.3): the exact verdict on a grid of `n_grid` angles, then
+    bisection on it until the bracket is narrower than `tol`.
+
+    **Arguments:**
+
+    - `theta_lo`, `theta_hi`: the search interval in rad.
+    - `K_nor`: gain magnitude in 1/s^2.
+    - `base`: parameter name -> value for everything else (default None: registered
+      defaults).
+    - `environment`: ``"none"`` (default), ``"spring"`` or ``"wall"`` (out of contact).
+    - `n_grid`: grid points before the bisection (default 2001); a stable window
+      narrower than the grid step can be missed.
+    - `tol`: width of the final bracket in rad (default :data:`THETA_BOUNDARY_TOL`).
+
+    **Returns:** the last stable theta of the bracket (the boundary lies within `tol`
+    above it); `theta_hi` if the grid is stable throughout, `theta_lo` if it is not
+    stable there.
+    """
     base = dict(base or {})
     th = np.linspace(theta_lo, theta_hi, n_grid)
-
-    def unstable(t):
-        t = np.atleast_1d(t)
-        pars = {**base, "K_Rp": np.maximum(K_nor * np.sin(t), 0.0), "K_Rf": K_nor * np.cos(t)}
-        return np.linalg.eigvals(coupled_matrices(pars, environment)).real.max(axis=1) >= 0
-
-    bad = np.flatnonzero(unstable(th))
+    bad = np.flatnonzero(~_exact_stable(th, K_nor, base, environment))
     if bad.size == 0:
         return float(theta_hi)
     k = bad[0]
     if k == 0:
         return float(theta_lo)
     a, b = th[k - 1], th[k]
-    for _ in range(50):
+    while b - a > tol:
         mid = 0.5 * (a + b)
-        if unstable(mid)[0]:
-            b = mid
-        else:
+        if mid <= a or mid >= b:  # float resolution reached
+            break
+        if _exact_stable(mid, K_nor, base, environment)[0]:
             a = mid
+        else:
+            b = mid
     return float(a)
+
+
+def mode_iv_limit(K_nor: float | None = None, base: Mapping[str, Any] | None = None,
+                  environment: str = "none", tol: float = THETA_BOUNDARY_TOL) -> float:
+    """The exact Mode IV stability limit on theta_mod at fixed K_nor: the first theta in
+    [pi/2, pi] where the coupled model loses stability (design.md 1.1, 1.3; at the paper's
+    values and K_Rd = 10 a flutter boundary, Delta_3 = 0, before the paper's theta_c of
+    Z23 eq. 27). The one computation of this number that reports and certificates quote.
+
+    **Arguments:**
+
+    - `K_nor`: gain magnitude in 1/s^2 (default None: its registered default, 10).
+    - `base`: parameter name -> value for everything else (default None: registered
+      defaults, which are the paper's human values with K_Rd = 10).
+    - `environment`: ``"none"`` (default), ``"spring"`` or ``"wall"``.
+    - `tol`: bisection tolerance in rad (default :data:`THETA_BOUNDARY_TOL` = 1e-6).
+
+    **Returns:** theta in rad, stable, with the boundary within `tol` above it (pi if
+    Mode IV is stable throughout).
+    """
+    check_environment(environment)
+    K_nor = POLAR["K_nor"].default if K_nor is None else float(K_nor)
+    return exact_theta_boundary(math.pi / 2, math.pi, K_nor, base, environment, tol=tol)
 
 
 def _bisect_certified(attempt, a: float, b: float, tol: float, trials: list) -> float:
@@ -1026,8 +1135,10 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
 
     The gain set (`theta_mod`/`K_nor`, or K_Rp/K_Rf given as numbers) is kept whole.
     ``details`` holds ``scale`` (s, None if not even the centre is certified),
-    ``box_certified`` (the certified intervals) and the trials; the certificate is the
-    one of the certified box, with its decay rate.
+    ``box_requested``, ``box_certified`` (the certified intervals) and the trials; the
+    certificate is the one of the certified box, with its decay rate. Its status is
+    ``certified`` only when the whole requested box is (s = 1); for 0 <= s < 1 it is
+    :data:`CERTIFIED_SCALED`, with a note naming the certified box.
 
     **Arguments:**
 
@@ -1073,6 +1184,11 @@ def largest_certified_box(box: Mapping[str, Any], *, theta_mod=None, K_nor=None,
             c = c0
     cert = c if best is None else attempt(best, True)
     cert.wall_time = time.perf_counter() - t0
+    if best is not None and best < 1.0 and cert.certified:
+        cert.status = CERTIFIED_SCALED
+        cert.notes.append(f"certified only on the requested box shrunk about its centre to "
+                          f"scale {best:.3g} (details.box_certified); the requested box "
+                          f"(details.box_requested) is not certified")
     cert.details.update({"scale": best, "box_requested": {k: list(v) for k, v in ranges.items()},
                          "box_certified": None if best is None else shrunk(best),
                          "tol": tol, "trials": [[float(s), st] for s, st in trials]})
@@ -1108,11 +1224,8 @@ def spot_check(box: Mapping[str, Any] | None, P, *, theta_mod=None, K_nor=None,
     if A.shape[0] == 1:
         A = np.repeat(A, n, axis=0)
     sa = np.linalg.eigvals(A).real.max(axis=1)
-    Pn = _normalise(P)
-    M = np.swapaxes(A, 1, 2) @ Pn
-    lmax = np.linalg.eigvalsh(_sym(M + np.swapaxes(M, 1, 2) + 2 * alpha * Pn))[:, -1]
-    tol = rtol * (2 * _spec_norm(A) + 2 * abs(alpha))
+    ok, _, lmax, _ = _continuous_check(_normalise(P)[None], A, alpha, rtol)
     return {"points": int(n), "all_stable": bool(np.all(sa < 0)),
-            "all_lyapunov": bool(np.all(lmax < -tol)),
+            "all_lyapunov": bool(np.all(ok)),
             "max_spectral_abscissa": float(sa.max()),
             "worst_lyapunov_max_eig": float(lmax.max())}

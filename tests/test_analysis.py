@@ -1,6 +1,7 @@
 """Exact stability against numpy eigenvalues; criterion, theta_c and equilibria in closed form."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -8,7 +9,13 @@ from helpers import PAPER, assert_allclose, eig_abscissa, point, random_points
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrcmap.analysis import analyze, analyze_point, critical_theta, spectral_abscissa
+from hrcmap.analysis import (
+    analyze,
+    analyze_point,
+    critical_theta,
+    edge_crossing,
+    spectral_abscissa,
+)
 from hrcmap.sim import CoupledParams, system_matrices
 
 
@@ -44,26 +51,127 @@ def test_spectral_abscissa_of_any_quartic(coeffs):
     assert ours == pytest.approx(roots.real.max(), abs=2e-4 * (1 + np.abs(roots).max()))
 
 
+def _rightmost_eig(p):
+    ev = np.linalg.eigvals(system_matrices(p)[0])
+    return ev[np.argmax(ev.real)], np.sort(ev.real)
+
+
+def test_instability_kind_matches_numpy_eigenvalues():
+    vals = random_points(3000, seed=11)
+    out = analyze(CoupledParams.create(**vals))
+    checked = {1: 0, 2: 0}
+    for i in np.nonzero(~out["stable"])[0]:
+        top, re = _rightmost_eig(point(vals, i))
+        scale = max(1.0, np.abs(re).max())
+        # skip ambiguous points: a real root about to meet another, or a real root and a
+        # complex pair with almost the same real part
+        second = re[-2] if abs(top.imag) < 1e-9 else re[-3]
+        if 1e-4 * scale > abs(top.imag) > 1e-9 or re[-1] - second < 1e-6 * scale:
+            continue
+        want = 2 if abs(top.imag) > 1e-9 else 1
+        assert out["instability"][i] == want, (i, top)
+        checked[want] += 1
+    assert checked[1] > 100 and checked[2] > 30, checked
+    assert np.array_equal(out["instability"] == 0, out["stable"])
+
+
+def test_criterion_wrong_region_can_grow_through_real_eigenvalues():
+    # Paper values, K_Rd = 10: det S > 0 and unstable, but lambda = 0.42 and 0.074, both real.
+    p = CoupledParams.create(K_Rp=2.4, K_Rf=-2.4, **PAPER)
+    out = analyze(p)
+    ev = np.linalg.eigvals(system_matrices(p)[0])
+    pos = ev[ev.real > 0]
+    assert len(pos) == 2 and np.all(pos.imag == 0)
+    assert np.sort(pos.real) == pytest.approx([0.0738, 0.4219], abs=1e-4)
+    assert int(out["boundary"]) == 2 and int(out["instability"]) == 1
+    # ... while at (8, -3) the rightmost pair is complex: oscillatory.
+    assert int(analyze(CoupledParams.create(K_Rp=8.0, K_Rf=-3.0, **PAPER))["instability"]) == 2
+
+
+def test_edge_crossing_type_against_eigenvalues():
+    # Straight paths from stable to unstable random points; at the bisected crossing numpy's
+    # rightmost eigenvalue sits on the imaginary axis: at 0 (real) or at +-i omega (pair).
+    vals = random_points(400, seed=12)
+    out = analyze(CoupledParams.create(**vals))
+    st, un = np.nonzero(out["stable"])[0], np.nonzero(~out["stable"])[0]
+    n = min(len(st), len(un), 150)
+    a = {k: v[st[:n]] for k, v in vals.items()}
+    b = {k: v[un[:n]] for k, v in vals.items()}
+    r = edge_crossing(CoupledParams.create(**a), CoupledParams.create(**b))
+    assert np.all(r["crossing"] > 0) and np.all((r["s"] > 0) & (r["s"] <= 1))
+    kinds = set()
+    for i in range(n):
+        pc = CoupledParams.create(**{k: float(getattr(r["params"], k)[i]) for k in a})
+        ev = np.linalg.eigvals(system_matrices(pc)[0])
+        top = ev[np.argmax(ev.real)]
+        scale = np.abs(ev).max()
+        assert abs(top.real) < 1e-6 * scale, (i, ev)
+        if r["crossing"][i] == 1:
+            assert abs(top) < 1e-5 * scale and r["omega"][i] == 0
+        else:
+            assert abs(top.imag) == pytest.approx(r["omega"][i], rel=1e-5)
+            assert r["omega"][i] > 1e-3 * scale
+        kinds.add(int(r["crossing"][i]))
+        # just past the crossing the point's instability is the crossing's kind
+        s2 = min(1.0, r["s"][i] + 1e-7)
+        past = {k: a[k][i] + s2 * (b[k][i] - a[k][i]) for k in a}
+        assert int(analyze(CoupledParams.create(**past))["instability"]) == r["crossing"][i]
+    assert kinds == {1, 2}
+    # not a stable -> unstable pair: flagged, no crossing
+    bad = edge_crossing(CoupledParams.create(**b), CoupledParams.create(**a))
+    assert np.all(bad["crossing"] == 0) and np.all(np.isnan(bad["s"]))
+
+
+def _mode_iv_edge(K_Rp):
+    # Paper values, K_Rd = 10: walk K_Rf down from 0 (stable) to -5 (unstable).
+    return edge_crossing(CoupledParams.create(K_Rp=K_Rp, K_Rf=0.0, **PAPER),
+                         CoupledParams.create(K_Rp=K_Rp, K_Rf=-5.0, **PAPER))
+
+
+def test_readme_states_the_mode_iv_boundary_exactly():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    text = text.replace("\u2212", "-").replace("\n", " ")
+    pairs = re.findall(r"K_Rf = (-\d+\.\d+) at K_Rp = (\d+)", text)
+    assert {kp for _, kp in pairs} == {"2", "3", "10"}, pairs
+    for kf, kp in pairs:
+        r = _mode_iv_edge(float(kp))
+        digits = len(kf.split(".")[1])
+        assert kf == f"{float(r['params'].K_Rf):.{digits}f}", (kp, kf)
+        kind = "real" if int(r["crossing"]) == 1 else "complex"
+        assert kind == ("real" if kp == "2" else "complex"), kp
+    # where the crossing changes from a real root to a complex pair
+    m = re.search(r"complex pair crosses first for K_Rp > (\d+\.\d+)", text)
+    assert m, "README: the K_Rp where the crossing changes"
+    lo, hi = 1.0, 5.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if int(_mode_iv_edge(mid)["crossing"]) == 1 else (lo, mid)
+    assert m.group(1) == f"{hi:.{len(m.group(1).split('.')[1])}f}"
+
+
 def test_criterion_is_eq26_and_boundary_labels():
     vals = random_points(2000, seed=5)
     out = analyze(CoupledParams.create(**vals))
     K_Rp, K_Rf, K_Hp, K_Hf, K_HR = (vals[k] for k in ("K_Rp", "K_Rf", "K_Hp", "K_Hf", "K_HR"))
     eq26 = K_Rp * K_Hp + (K_Rp * K_Hf + K_Hp * K_Rf) * K_HR > 0
     assert np.array_equal(out["criterion_stable"], eq26)
-    # Necessary, not sufficient; flutter is exactly "criterion holds, exact test fails".
+    # Necessary, not sufficient; boundary 2 is exactly "criterion holds, exact test fails".
     assert not np.any(out["stable"] & ~eq26)
     assert np.array_equal(out["boundary"] == 2, eq26 & ~out["stable"])
     assert np.array_equal(out["boundary"] == 1, ~eq26)
 
 
-def test_flutter_exists_on_the_paper_map():
+def test_oscillatory_instability_exists_on_the_paper_map():
     # Paper values, K_Rd = 10: Mode IV loses stability by oscillation before det S = 0.
     p = CoupledParams.create(K_Rp=8.0, K_Rf=-3.0, **PAPER)
     out = analyze(p)
     assert bool(out["criterion_stable"]) and not bool(out["stable"])
     ev = np.linalg.eigvals(system_matrices(p)[0])
     top = ev[np.argmax(ev.real)]
-    assert top.real > 0 and abs(top.imag) > 0  # a complex pair: flutter
+    assert top.real > 0 and abs(top.imag) > 0  # a complex pair: oscillatory
 
 
 def test_critical_theta_closed_form():
@@ -130,8 +238,56 @@ def test_vmap_equals_point_by_point():
 
 
 def test_float64_does_not_leak_into_user_config():
-    import jax
-    import jax.numpy as jnp
+    # A fresh interpreter with x64 off (this process's flag may be anything): analyze runs in
+    # float64 and afterwards the user's config and default dtype are untouched.
+    import subprocess
+    import sys
 
-    analyze(CoupledParams.create())
-    assert jnp.ones(1).dtype == (jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)
+    code = ("import jax, jax.numpy as jnp\n"
+            "jax.config.update('jax_enable_x64', False)\n"
+            "from hrcmap.analysis import analyze, critical_theta\n"
+            "from hrcmap.sim import CoupledParams\n"
+            "out = analyze(CoupledParams.create(K_Rp=[1.0, 2.0]))\n"
+            "assert out['spectral_abscissa'].dtype.name == 'float64'\n"
+            "assert critical_theta(10.0, 10.0, 30.0).dtype.name == 'float64'\n"
+            "print(jax.config.jax_enable_x64, jnp.ones(1).dtype)\n")
+    env = {**os.environ, "JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["False", "float32"]
+
+
+def test_critical_theta_is_float64_outside_x64():
+    import jax
+
+    with jax.enable_x64(False):
+        th_c = critical_theta(10.0, 10.0, 30.0)
+        arr = critical_theta(np.array([10.0, 5.0]), 10.0, np.array([30.0, 3.0]))
+    assert th_c.dtype == np.float64 and arr.dtype == np.float64
+    # float32 would be off by ~2.4e-8 here
+    assert float(th_c) == math.pi - math.atan(300.0 / 310.0)
+    assert arr[1] == math.pi - math.atan(15.0 / 35.0)
+
+
+def test_sweep_stores_instability_as_int8_with_the_analysis_values(tmp_path):
+    from click.testing import CliRunner
+
+    from hrcmap.cli import cli
+    from hrcmap.sweeps import open_run
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[model]\nK_Hp = 10.0\nK_Hd = 50.0\nK_Hf = 10.0\nK_HR = 30.0\n"
+                   "[sweep.K_Rp]\nvalues = [2.4, 8.0, 5.0]\n"
+                   "[sweep.K_Rf]\nvalues = [-2.4, -3.0, 1.0]\n")
+    res = CliRunner().invoke(cli, ["sweep", str(cfg), "--out", str(tmp_path / "run"),
+                                   "--quiet"])
+    assert res.exit_code == 0, res.output
+    ds = open_run(tmp_path / "run")
+    assert ds["instability"].dtype == np.int8
+    kp, kf = np.meshgrid(ds.K_Rp.values, ds.K_Rf.values, indexing="ij")
+    ref = analyze(CoupledParams.create(K_Rp=kp, K_Rf=kf, **PAPER))["instability"]
+    np.testing.assert_array_equal(ds["instability"].transpose("K_Rp", "K_Rf").values, ref)
+    assert {1, 2} <= set(np.unique(ref))
+    assert "criterion" in ds["boundary"].attrs["description"]
+    assert "flutter" not in ds["boundary"].attrs["description"]

@@ -7,6 +7,8 @@ Public API:
 - :func:`char_poly`, :func:`hurwitz`, :func:`spectral_abscissa`: the quartic's pieces.
 - :func:`paper_criterion`, :func:`critical_theta`: Z23 eqs. 26-27.
 - :func:`equilibrium`: Z23 eqs. 28-30.
+- :func:`edge_crossing`: where and how a path leaves the stable region (real root or
+  complex pair).
 
 Certificates (design.md 3; re-verified in float64 independently of the solver):
 
@@ -43,6 +45,7 @@ from ._stability import (
     analyze_point,
     char_poly,
     critical_theta,
+    edge_crossing,
     equilibrium,
     hurwitz,
     paper_criterion,
@@ -57,5 +60,6 @@ __all__ = [
     "verify_continuous", "verify_discrete", "certify_sampled", "max_stable_period",
     "sampled_matrices", "certify_dwell", "certify_switching", "destabilizing_signal",
     "ANALYSIS_VARIABLES", "analyze", "analyze_point", "char_poly", "critical_theta",
-    "equilibrium", "hurwitz", "paper_criterion", "spectral_abscissa", "stiffness_damping",
+    "edge_crossing", "equilibrium", "hurwitz", "paper_criterion", "spectral_abscissa",
+    "stiffness_damping",
 ]

@@ -1,4 +1,4 @@
-"""Exact stability, the paper's criterion, boundary type and equilibrium (design.md 1.2-1.3).
+"""Exact stability, the paper's criterion, instability type and equilibrium (design.md 1.2-1.3).
 
 Everything here is elementwise arithmetic over a structure of arrays (one array per
 parameter), which XLA fuses into a single loop; batched 4x4 ``eigvals`` or ``dot_general``
@@ -10,6 +10,20 @@ are far slower on CPU. The characteristic polynomial of A = [[0, I], [-S, -D]] i
 and the quartic is Hurwitz iff a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and
 Delta3 = a3 Delta2 - a1^2 a4 > 0 (Routh-Hurwitz). The spectral abscissa comes from the
 real factorisation of the quartic into two quadratics (Ferrari), polished by Newton steps.
+
+Three different questions get three different variables (design.md 1.3):
+
+- ``boundary``: the paper's criterion against the exact verdict at the point (0 stable,
+  1 unstable and det S <= 0, so the criterion agrees, 2 unstable although det S > 0: the
+  criterion calls it stable).
+- ``instability``: how an unstable point departs (1 the rightmost eigenvalue is real:
+  exponential growth, 2 it is a complex pair: growing oscillation). Deep inside
+  ``boundary == 2`` it can be real: the complex pair that crossed the imaginary axis may
+  have met again on the positive real axis (K_Rp = 2.4, K_Rf = -2.4 with the paper's
+  values has lambda = 0.42 and 0.074, both real).
+- the crossing type of the exact boundary, which needs a path from a stable to an
+  unstable point: :func:`edge_crossing` bisects it and reports whether a real root passes
+  through zero (a4 = det S = 0) or a complex pair through +-i omega (Delta3 = 0).
 """
 
 from __future__ import annotations
@@ -32,13 +46,21 @@ __all__ = [
     "spectral_abscissa",
     "paper_criterion",
     "critical_theta",
+    "edge_crossing",
     "equilibrium",
     "analyze_point",
     "analyze",
     "ANALYSIS_VARIABLES",
 ]
 
-BOUNDARY_STABLE, BOUNDARY_DIVERGENCE, BOUNDARY_FLUTTER = 0, 1, 2
+#: ``boundary`` values: stable; unstable, the criterion agrees (det S <= 0); unstable,
+#: although the criterion (det S > 0) calls it stable.
+BOUNDARY_STABLE, BOUNDARY_CRITERION_AGREES, BOUNDARY_CRITERION_WRONG = 0, 1, 2
+#: ``instability`` values: stable; rightmost eigenvalue real; rightmost a complex pair.
+INSTABILITY_NONE, INSTABILITY_REAL, INSTABILITY_OSCILLATORY = 0, 1, 2
+#: :func:`edge_crossing` kinds: not a stable-to-unstable pair; a real root through zero
+#: (det S = 0); a complex pair through +-i omega (Delta3 = 0).
+CROSSING_NONE, CROSSING_REAL, CROSSING_COMPLEX = 0, 1, 2
 
 
 def char_poly(s11, s12, s21, s22, d1, d2):
@@ -70,7 +92,8 @@ def hurwitz(a1, a2, a3, a4):
 
     The quartic lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4 is Hurwitz iff
     a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and Delta3 = a3 Delta2 - a1^2 a4 > 0
-    (design.md 1.3; Delta3 = 0 is the flutter boundary).
+    (design.md 1.3; where the exact boundary has Delta3 = 0 a complex pair crosses the
+    imaginary axis, where it has a4 = 0 a real root crosses zero).
 
     **Arguments:**
 
@@ -120,12 +143,7 @@ def _quad_max_re(u, v):
 
 
 def spectral_abscissa(a1, a2, a3, a4):
-    """max Re(lambda) over the roots of lambda^4 + a1 l^3 + a2 l^2 + a3 l + a4.
-
-    Ferrari: with lambda = y - a1/4 the depressed quartic y^4 + p y^2 + q y + r factors as
-    (y^2 - w y + p/2 + m + q/(2w)) (y^2 + w y + p/2 + m - q/(2w)), w = sqrt(2m), m the
-    largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
-    biquadratic. The rightmost root is then refined by Newton steps on the quartic.
+    """max Re(lambda) over the roots (the real part of :func:`_rightmost_root`).
 
     **Arguments:**
 
@@ -134,6 +152,18 @@ def spectral_abscissa(a1, a2, a3, a4):
 
     **Returns:** the spectral abscissa max Re(lambda) in 1/s, with the broadcast shape
     (negative iff the point is exponentially stable).
+    """
+    return _rightmost_root(a1, a2, a3, a4).real
+
+
+def _rightmost_root(a1, a2, a3, a4):
+    """The root of lambda^4 + a1 l^3 + a2 l^2 + a3 l + a4 with the largest real part
+    (complex; Im >= 0 for a complex pair).
+
+    Ferrari: with lambda = y - a1/4 the depressed quartic y^4 + p y^2 + q y + r factors as
+    (y^2 - w y + p/2 + m + q/(2w)) (y^2 + w y + p/2 + m - q/(2w)), w = sqrt(2m), m the
+    largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
+    biquadratic. The rightmost root is then refined by Newton steps on the quartic.
     """
     # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
     # thresholds below are relative and nothing under- or overflows.
@@ -190,7 +220,18 @@ def spectral_abscissa(a1, a2, a3, a4):
         pn = poly(rn)
         good = (dp != 0) & jnp.isfinite(rn) & (jnp.abs(pn) < jnp.abs(pr))
         r, pr = jnp.where(good, rn, r), jnp.where(good, pn, pr)
-    return r.real * sig
+    return r * sig
+
+
+def _instability(stable, root, a1, a2, a3, a4):
+    """``instability`` from the rightmost root: real where |Im| is below 1e-6 of the root
+    scale (two real roots about to meet, or just split, are ill-conditioned to ~sqrt(eps)).
+    """
+    sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
+                      jnp.maximum(jnp.cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
+    real = jnp.abs(root.imag) <= 1e-6 * jnp.where(sig > 0, sig, 1.0)
+    return jnp.where(stable, INSTABILITY_NONE,
+                     jnp.where(real, INSTABILITY_REAL, INSTABILITY_OSCILLATORY)).astype(jnp.int8)
 
 
 def paper_criterion(p: CoupledParams, environment: str = "none"):
@@ -223,11 +264,15 @@ def critical_theta(K_Hp, K_Hf, K_HR):
     - `K_Hf`: human reflex (force) gain in m/(N s^2) (Z23 eq. 3).
     - `K_HR`: hand-robot coupling stiffness in N/m.
 
-    All are scalars or jax arrays that broadcast together.
+    All are scalars or arrays (numpy or jax) that broadcast together.
 
-    **Returns:** theta_c in rad, in (pi/2, pi] for non-negative gains, broadcast shape.
+    **Returns:** theta_c in rad as numpy float64 (a 0-d array for scalar input) whatever
+    the caller's JAX precision, in (pi/2, pi] for non-negative gains, broadcast shape.
     """
-    return math.pi - jnp.arctan(K_Hp * K_HR / (K_Hp + K_Hf * K_HR))
+    # numpy, not jnp: outside an x64 context jnp would round theta_c to float32 (2.4e-8).
+    K_Hp, K_Hf, K_HR = (np.asarray(v, dtype=np.float64) for v in (K_Hp, K_Hf, K_HR))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(math.pi - np.arctan(K_Hp * K_HR / (K_Hp + K_Hf * K_HR)))
 
 
 def equilibrium(p: CoupledParams, environment: str = "none"):
@@ -263,9 +308,15 @@ ANALYSIS_VARIABLES = {
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz)"),
     "spectral_abscissa": ("1/s", "max Re(lambda) of A"),
     "criterion_stable": ("", "the paper's criterion det S > 0 (Z23 eq. 26)"),
-    "boundary": ("", "0 stable, 1 divergence (det S <= 0), 2 flutter (det S > 0, unstable)"),
-    "hurwitz_delta3": ("", "Hurwitz determinant Delta3 (flutter boundary at 0)"),
-    "det_S": ("", "det S (divergence boundary at 0)"),
+    "boundary": ("", "paper's criterion vs exact verdict: 0 stable, 1 unstable and the "
+                     "criterion agrees (det S <= 0), 2 unstable although the criterion "
+                     "says stable (det S > 0)"),
+    "instability": ("", "how the point is unstable: 0 stable, 1 real (the rightmost "
+                        "eigenvalue is real: exponential growth), 2 oscillatory (a complex "
+                        "pair is rightmost)"),
+    "hurwitz_delta3": ("", "Hurwitz determinant Delta3 (0 where a complex pair is on the "
+                           "imaginary axis)"),
+    "det_S": ("", "det S = a4 (0 where a real eigenvalue is at zero)"),
     "x_R_eq": ("m", "robot equilibrium position (NaN: none, or unstable)"),
     "x_H_eq": ("m", "hand equilibrium position (NaN: none, or unstable)"),
     "force_eq": ("N", "equilibrium coupling force F = -K_HR (x_R + x_H) (NaN: none)"),
@@ -288,8 +339,9 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
     - `abscissa`: also compute ``spectral_abscissa`` (default True).
 
     **Returns:** a dict keyed as :data:`ANALYSIS_VARIABLES` (without
-    ``spectral_abscissa`` when `abscissa` is False), each entry with the broadcast shape
-    of `p`'s leaves. Equilibrium entries are NaN where the point is unstable or S singular.
+    ``spectral_abscissa`` and ``instability`` when `abscissa` is False: both need the
+    rightmost root), each entry with the broadcast shape of `p`'s leaves. Equilibrium
+    entries are NaN where the point is unstable or S singular.
     """
     s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
     a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)
@@ -303,15 +355,21 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
         "stable": stable,
         "criterion_stable": crit,
         "boundary": jnp.where(stable, BOUNDARY_STABLE,
-                              jnp.where(crit, BOUNDARY_FLUTTER, BOUNDARY_DIVERGENCE)
-                              ).astype(jnp.int8),
+                              jnp.where(crit, BOUNDARY_CRITERION_WRONG,
+                                        BOUNDARY_CRITERION_AGREES)).astype(jnp.int8),
         "hurwitz_delta3": delta3,
         "det_S": a4,
         "x_R_eq": jnp.where(ok, x_R, nan),
         "x_H_eq": jnp.where(ok, x_H, nan),
         "force_eq": jnp.where(ok, F, nan),
         "eq_exists": ok,
-    } | ({"spectral_abscissa": spectral_abscissa(a1, a2, a3, a4)} if abscissa else {})
+    } | (_abscissa_and_instability(stable, a1, a2, a3, a4) if abscissa else {})
+
+
+def _abscissa_and_instability(stable, a1, a2, a3, a4) -> dict:
+    root = _rightmost_root(a1, a2, a3, a4)
+    return {"spectral_abscissa": root.real,
+            "instability": _instability(stable, root, a1, a2, a3, a4)}
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
@@ -358,3 +416,69 @@ def analyze(p: CoupledParams, environment: str = "none",
     if len(parts) == 1:
         return {k: v.reshape(shape) for k, v in parts[0].items()}
     return {k: np.concatenate([q[k] for q in parts]).reshape(shape) for k in parts[0]}
+
+
+@float64
+def edge_crossing(p_stable: CoupledParams, p_unstable: CoupledParams,
+                  environment: str = "none", iterations: int = 60) -> dict[str, np.ndarray]:
+    """Where and how the straight path from a stable to an unstable point leaves stability.
+
+    The parameters move linearly, p(s) = p_stable + s (p_unstable - p_stable), s in [0, 1];
+    `iterations` bisection steps on the exact verdict (Routh-Hurwitz, :func:`hurwitz`) find
+    the first crossing s* (the last one, if the path crosses several times, is not
+    guaranteed). The roots move continuously and the quartic is monic, so they can leave
+    the open left half-plane only through 0 or through +-i omega (design.md 1.3):
+
+    - ``crossing == 1`` (real): a real eigenvalue passes through zero, a4 = det S = 0 at
+      s*: the paper's criterion boundary;
+    - ``crossing == 2`` (complex): a complex pair passes through +-i omega with
+      omega^2 = a3 / a1 and Delta3 = 0 at s*, while det S > 0: the criterion misses it.
+
+    Just past a crossing the unstable point's ``instability`` equals ``crossing``; deeper
+    in it need not (a pair that crossed may become two real roots).
+
+    **Arguments:**
+
+    - `p_stable`, `p_unstable`: :class:`CoupledParams` (scalar or array leaves that
+      broadcast together): the two ends of each path.
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"`` as in :func:`analyze`.
+    - `iterations`: bisection steps (60 reaches float64 resolution of s).
+
+    **Returns:** dict of numpy arrays with the broadcast shape: ``s`` (the crossing's
+    fraction of the path, the unstable side of the final bracket), ``crossing`` (int8:
+    1 real, 2 complex; 0 with ``s`` NaN where `p_stable` is not stable or `p_unstable`
+    not unstable), ``omega`` (the crossing frequency in rad/s: sqrt(a3 / a1) for a
+    complex pair, 0 for a real root, NaN where ``crossing == 0``) and ``params`` (a
+    :class:`CoupledParams` of numpy arrays: the point p(s)).
+    """
+    check_environment(environment)
+    a = {k: np.asarray(v, dtype=np.float64) for k, v in p_stable.as_dict().items()}
+    b = {k: np.asarray(v, dtype=np.float64) for k, v in p_unstable.as_dict().items()}
+    shape = np.broadcast_shapes(*(v.shape for v in (*a.values(), *b.values())))
+
+    def at(s):
+        return CoupledParams(**{k: jnp.asarray(a[k] + s * (b[k] - a[k])) for k in a})
+
+    def verdict(s):
+        s11, s12, s21, s22, d1, d2 = stiffness_damping(at(s), environment)
+        coeffs = char_poly(s11, s12, s21, s22, d1, d2)
+        return np.broadcast_to(np.asarray(hurwitz(*coeffs)[0]), shape), coeffs
+
+    valid = verdict(np.zeros(shape))[0] & ~verdict(np.ones(shape))[0]
+    lo, hi = np.zeros(shape), np.ones(shape)
+    for _ in range(int(iterations)):
+        mid = 0.5 * (lo + hi)
+        ok = verdict(mid)[0]
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    _, (a1, _, a3, a4) = verdict(hi)
+    a1, a3, a4 = (np.broadcast_to(np.asarray(v), shape) for v in (a1, a3, a4))
+    # Past the crossing a4 <= 0 means a real root went through 0; otherwise Delta3 <= 0
+    # (a1, a3, Delta2 cannot be the first to fail: Delta3 fails before them).
+    real = a4 <= 0
+    kind = np.where(valid, np.where(real, CROSSING_REAL, CROSSING_COMPLEX), CROSSING_NONE)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        omega = np.where(real, 0.0, np.sqrt(np.maximum(a3 / a1, 0.0)))
+    s = np.where(valid, hi, np.nan)
+    params = CoupledParams(**{k: np.asarray(a[k] + s * (b[k] - a[k])) for k in a})
+    return {"s": s, "crossing": kind.astype(np.int8),
+            "omega": np.where(valid, omega, np.nan), "params": params}

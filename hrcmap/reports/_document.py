@@ -551,7 +551,8 @@ def _checks_core(ctx: RunContext) -> list[CheckRow]:
                          "det S > 0 is necessary: must be 100 %"))
     rows.append(CheckRow("paper criterion ⇒ eigenvalues (criterion-stable points)",
                          int(cr.sum()), int((st & cr).sum()),
-                         "the rest is flutter: the criterion is not sufficient"))
+                         "the rest is unstable with det S > 0: the criterion is not "
+                         "sufficient"))
     if "diverged" in ds:
         dv = np.asarray(ds["diverged"].values, dtype=bool).ravel()
         rows.append(CheckRow("eigenvalues vs simulation: stable points stay bounded",
@@ -646,15 +647,17 @@ def _summary_table(ds) -> Table:
                          f"{(b[sel] == 2).mean():.1%}"])
     rows.append(["all", str(len(b)), f"{st.mean():.1%}", f"{(b == 1).mean():.1%}",
                  f"{(b == 2).mean():.1%}"])
-    return Table("Stability by mode", ["mode", "points", "stable", "divergent", "flutter"],
+    return Table("Stability by mode", ["mode", "points", "stable", "unstable, det S ≤ 0",
+                                       "unstable, det S > 0"],
                  rows, "Fractions of the grid points of each mode (mode from θ = "
-                       "atan2(K_Rp, K_Rf) and ε, design.md 1.1).")
+                       "atan2(K_Rp, K_Rf) and ε, design.md 1.1); det S > 0 is the paper's "
+                       "criterion, wrong in the last column.")
 
 
 def run_document(run_dir: str | Path) -> Document:
     """The report of one sweep run: configuration and versions, stability map (exact and
-    paper-criterion boundaries, mode regions, flutter highlighted), spectral abscissa,
-    equilibrium force, simulated maps when present, the optional sections of
+    paper-criterion boundaries, mode regions, criterion-wrong cells highlighted), spectral
+    abscissa, equilibrium force, simulated maps when present, the optional sections of
     :data:`SECTION_PROVIDERS` and the cross-check table.
 
     **Arguments:** `run_dir`: a sweep run (holding ``sweep.zarr``). **Returns:** the
@@ -709,7 +712,8 @@ def run_document(run_dir: str | Path) -> Document:
             ("", "The exact verdict (all eigenvalues of A in the open left half-plane) "
                  "against the paper's criterion det S > 0 (Z23 eq. 26). The criterion is "
                  "necessary, not sufficient: where it says stable and the exact test does "
-                 "not, the coupled system loses stability by oscillation (flutter).")],
+                 "not, the exact boundary is crossed by a complex pair of eigenvalues "
+                 "(Hurwitz Δ3 = 0) before det S = 0; deeper in, the growth may be real.")],
             figs))
         if dims == ["theta_mod"]:
             fixed = {**_defaults(), **_fixed(ds)}
@@ -763,9 +767,17 @@ def _summary_text(ds) -> str:
     b = np.asarray(ds["boundary"].values)
     n = st.size
     return (f"{int(st.sum())} of {n} points ({st.mean():.1%}) are exactly stable; "
-            f"{int((b == 1).sum())} are divergent (det S ≤ 0) and {int((b == 2).sum())} "
-            f"flutter: the paper's criterion calls them stable but an oscillatory pair of "
-            f"eigenvalues has crossed into the right half-plane.")
+            f"{int((b == 1).sum())} are unstable with det S ≤ 0 (the paper's criterion "
+            f"agrees) and {int((b == 2).sum())} unstable although det S > 0 (the criterion "
+            f"calls them stable)" + _instability_text(ds, b == 2) + ".")
+
+
+def _instability_text(ds, sel) -> str:
+    if "instability" not in ds or not sel.any():  # runs written before the variable
+        return ""
+    k = np.asarray(ds["instability"].values)[sel]
+    return (f"; of these {int((k == 2).sum())} grow by oscillation (a complex pair is "
+            f"rightmost) and {int((k == 1).sum())} through a real eigenvalue")
 
 
 def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS

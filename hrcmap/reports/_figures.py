@@ -36,10 +36,11 @@ __all__ = [
 
 MODE_LABELS = {1: "I", 2: "II", 3: "III", 4: "IV"}
 
-#: Colours of the boundary classes of ``boundary`` (0 stable, 1 divergence, 2 flutter).
+#: Colours of the classes of ``boundary`` (0 stable, 1 unstable and the criterion agrees,
+#: 2 unstable although the paper's criterion says stable).
 _CLASS_COLORS = ("#cfe8cf", "#d9d9d9", "#f4a259")
-_CLASS_NAMES = ("exactly stable", "divergent (det S <= 0)",
-                "flutter: paper criterion says stable, exact test unstable")
+_CLASS_NAMES = ("exactly stable", "unstable, criterion agrees (det S <= 0)",
+                "unstable, paper criterion says stable (det S > 0)")
 
 
 @dataclasses.dataclass
@@ -346,9 +347,10 @@ def stability_figure(ds, key: str = "stability_map", title: str | None = None,
     ax.set_title(title, fontsize=10)
     caption = (f"{caption_prefix}Exact stability (every eigenvalue of A in the open left "
                f"half-plane, Routh–Hurwitz) on a {shape}; colour gives the class "
-               f"(stable, divergent, flutter). Solid black: exact boundary; dashed red: the "
-               f"paper's criterion det S = 0 (Z23 eq. 26); orange cells ({flutter:.1%} of "
-               f"the grid) are flutter, where the criterion is wrong."
+               f"(stable; unstable with det S ≤ 0, where the criterion agrees; unstable "
+               f"with det S > 0). Solid black: exact boundary; dashed red: the paper's "
+               f"criterion det S = 0 (Z23 eq. 26); orange cells ({flutter:.1%} of the grid) "
+               f"are where the criterion says stable and the exact test does not."
                + (" Dash-dotted blue: boundary of the LMI-certified region."
                   if "certified" in ds else "")
                + f" Parameters: {params}.")

@@ -13,9 +13,9 @@
 
 and writes ``DIR/report.html`` and ``DIR/report.pdf``: one section per paper figure
 (4a, 4b, 5, 6, 7, 8, 9), each with the figure, the paper's statement it reproduces
-(paraphrased) and what hrcmap finds beyond it, computed from the runs (flutter, exact
-limits, hysteresis; certified regions and sampled-data limits when certificates are
-present, see :func:`_certificate_notes`).
+(paraphrased) and what hrcmap finds beyond it, computed from the runs (where the
+criterion is wrong, exact limits, hysteresis; certified regions and sampled-data limits
+when certificates are present, see :func:`_certificate_notes`).
 
 Re-running on the same ``DIR`` with the same size resumes the sweeps (only missing chunks
 run); another size is refused. ``quick=True`` uses reduced grids and shorter step
@@ -257,6 +257,16 @@ def _exact_K_Rf_limit(K_Rp: float) -> float:
     return float((kf[k - 1] + kf[k]) / 2) if k > 0 else float(kf[0])
 
 
+def _crossing(K_Rp: float) -> int:
+    """How the exact limit on K_Rf is crossed at fixed K_Rp (1 real root, 2 complex pair)."""
+    from ..analysis import edge_crossing
+    from ..sim import CoupledParams
+
+    return int(edge_crossing(CoupledParams.create(K_Rp=K_Rp, K_Rf=0.0, **PAPER_VALUES),
+                             CoupledParams.create(K_Rp=K_Rp, K_Rf=-20.0, **PAPER_VALUES)
+                             )["crossing"])
+
+
 def _exact_theta_limit(K_nor=10.0) -> float:
     """The exact stability limit on θ_mod in Mode IV at the paper's values (bisection)."""
     from ..analysis import analyze
@@ -289,8 +299,10 @@ def _fig4a(ds, certs, validation) -> Section:
              f"criterion allows K_Rf > {cr:.3f}"
              + (" (beyond the map's edge)" if cr < kf_min else "")
              + f": between them ({fig.data['flutter_fraction']:.1%} of the map) the system "
-             f"loses stability by flutter (a complex pair of eigenvalues crosses the "
-             f"imaginary axis) while det S > 0. The criterion's boundary is the ray θ = θ_c "
+             f"is unstable while det S > 0; at K_Rp = {kp:.3g} the exact limit is crossed "
+             + ("by a complex pair of eigenvalues (Hurwitz Δ3 = 0)" if _crossing(kp) == 2
+                else "by a real eigenvalue through zero (det S = 0)")
+             + ". The criterion's boundary is the ray θ = θ_c "
              f"= {thc:.4f} rad (eq. 27); the exact boundary is not a ray: it follows the "
              f"criterion for small K_Rp and then flattens (K_Rd = 10).")
     paras = [("The paper (Fig. 4a, eqs. 26–27)",
@@ -327,7 +339,7 @@ def _fig4b(ds) -> Section:
     text = (f"In Mode II (drag and drop) |F_eq| ≤ {f2:.2g} N: the robot follows the hand "
             f"until the force vanishes. |F_eq| is largest ({np.nanmax(F):.3g} N on this grid) "
             f"next to the divergence boundary, where S becomes singular; past the exact "
-            f"boundary (flutter included) there is no equilibrium to speak of, and the map "
+            f"boundary (det S > 0 included) there is no equilibrium to speak of, and the map "
             f"is blank there rather than showing the paper's formula.")
     if peak is not None:
         over = peak[stable] - F[stable]
@@ -359,7 +371,8 @@ def _fig5(ds, certs) -> Section:
     i1 = int(np.argmin(np.abs(th - math.pi / 2)))
     text = (f"The exact stability limit is θ_mod = {lim:.4f} rad, {thc - lim:.3f} rad before "
             f"the paper's θ_c = {thc:.4f}: between them the equilibrium of eq. 30 exists but "
-            f"is unstable (flutter), so |F_eq| stays bounded ({fmax:.3g} N at most) instead "
+            f"is unstable (det S > 0 yet not Hurwitz), so |F_eq| stays bounded "
+            f"({fmax:.3g} N at most) instead "
             f"of blowing up at θ_c. At θ = {th[i2]:.3g} (Mode II) F_eq = {F[i2]:.2g} N and "
             f"x_R,eq = {xr[i2]:.3g} m = −x_H,eq; towards the I/IV seam (θ = {th[i1]:.4g}) "
             f"x_R,eq = {xr[i1]:.2g} m → x_Rr = 0, as eqs. 28–29 say.")
@@ -403,7 +416,7 @@ def _fig6(tr) -> Section:
             f"{', '.join(f'{t[i]:.2f} s' for i, _, _ in tran)}; the peak |F| is "
             f"{float(c.force_peak):.3f} N against F_safe = {F_safe:g} N (re-armed "
             f"{hyst:g} N below). Beyond the paper: the starting Mode IV angle θ_IV = {th4:g} "
-            f"has max Re λ = {sa:.3f} 1/s, only {lim - th4:.3f} rad below the exact flutter "
+            f"has max Re λ = {sa:.3f} 1/s, only {lim - th4:.3f} rad below the exact stability "
             f"limit θ = {lim:.4f}: the safety rule also keeps the robot away from it.")
     return Section("Fig. 6: safety rule", [
         ("The paper (Fig. 6)", "The robot's reference grows with time in Mode IV; the "

@@ -31,7 +31,7 @@ from ..sim._simulate import SIM_VARIABLES, simulate
 __all__ = ["KindSpec", "KINDS"]
 
 _BOOL = {"stable", "criterion_stable", "eq_exists", "diverged"}
-_INT = {"mode": "int8", "boundary": "int8", "switches": "int32"}
+_INT = {"mode": "int8", "boundary": "int8", "instability": "int8", "switches": "int32"}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -40,7 +40,7 @@ the divergence boundary and near the flutter boundary (the stable point closest 
 |x_R,eq| <= 0.09 m (0.6 of the bound, room for overshoot), so that the run settles
 within 20 s inside the workspace; a point is
 used once), and one unstable point per boundary kind (``unstable (divergence side)``:
-det S <= 0; ``unstable (flutter side)``: det S > 0, which need not oscillate), the one
+det S <= 0; ``unstable (det S > 0 side)``: which need not oscillate), the one
 closest to the stable set among those with growth rate 0.3 ... 6 1/s, so that it grows
 measurably within the bound.
 
@@ -218,7 +218,7 @@ def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
 
     **Returns:** a list of ``(label, point)``, label one of ``"deep stable"``,
     ``"near divergence boundary"``, ``"unstable (divergence side)"``, ``"near flutter
-    boundary"``, ``"unstable (flutter side)"`` (those the grid offers), point a
+    boundary"``, ``"unstable (det S > 0 side)"`` (those the grid offers), point a
     ``{dimension: float}`` dict of grid values. Empty when no point qualifies.
     """
     dims = list(ds["stable"].dims)
@@ -266,7 +266,9 @@ def pick_points(ds, fixed: dict) -> list[tuple[str, dict]]:
         grow &= ~taken
         if grow.any():
             score = np.where(grow, ds_ if ds_ is not None else sa, np.inf)
-            picks.append((f"unstable ({name} side)",
+            # boundary 2 deep in may grow through real roots: name it by det S, not "flutter"
+            side = name if code == 1 else "det S > 0"
+            picks.append((f"unstable ({side} side)",
                           point_at(np.unravel_index(np.argmin(score), score.shape))))
     return picks
 

@@ -11,6 +11,7 @@ increasing, and either ``Fx`` (with an optional ``Fy``) or ``F`` (a 1-D push alo
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -18,16 +19,71 @@ import numpy as np
 
 from .._errors import InputError
 
-__all__ = ["command", "read_force_csv"]
+__all__ = ["command", "read_force_csv", "check_out_dir", "make_out_dir"]
+
+_OWN = frozenset({"otg.csv", "otg.png", "summary.json"})
+
+
+def check_out_dir(out, own: frozenset, command_name: str, field: str = "--out") -> None:
+    """Refuse an output folder `out` that this command must not write into, before anything
+    is computed or written.
+
+    **Arguments:** `out` the folder; `own` the names of the files the command writes;
+    `command_name` (e.g. ``"otg simulate"``), recorded as ``command`` in its summary.json;
+    `field` the option named in the error.
+
+    **Raises:** InputError naming `field` when `out` or one of its parents is a regular
+    file or a dangling symbolic link, or when `out` is a non-empty folder that is not an
+    earlier output of the same command (only files of `own`, and a summary.json whose
+    ``command`` is `command_name`), e.g. a sweep's RUN_DIR.
+    """
+    out = Path(out)
+    for q in [*reversed(out.parents), out]:
+        if not os.path.lexists(q):
+            break  # nothing below a missing folder exists either
+        if not q.exists():
+            raise InputError(field, f"{q} is a dangling symbolic link")
+        if not q.is_dir():
+            raise InputError(field, f"{q} exists and is not a folder" if q == out
+                             else f"{out} lies beneath the file {q}")
+    if not out.is_dir():
+        return
+    entries = sorted(p.name for p in out.iterdir())
+    if not entries:
+        return
+    foreign = [e for e in entries if e not in own]
+    ours = False
+    if not foreign:
+        try:
+            ours = json.loads((out / "summary.json").read_text()).get("command") == command_name
+        except (OSError, ValueError, AttributeError):
+            ours = False
+    if not ours:
+        shown = ", ".join((foreign or entries)[:5]) + (" ..." if len(foreign or entries) > 5
+                                                       else "")
+        raise InputError(field, f"{out} is not empty and not an earlier '{command_name}' "
+                                f"output (it holds {shown}); choose a new or empty folder")
+
+
+def make_out_dir(out: Path, field: str = "--out") -> None:
+    """Create `out` (and its parents) after :func:`check_out_dir`; an OS refusal (no
+    permission, read-only disk) becomes InputError naming `field`."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(field, f"cannot create {out}: {exc.strerror or exc}") from None
 
 
 def read_force_csv(path) -> tuple[float, np.ndarray]:
     """Read the force file at `path` (module docstring). **Returns:** ``(dt, F)``, F (n, 2).
 
     **Raises:** InputError naming ``--force`` on a missing file, missing or non-numeric
-    columns, fewer than two samples, or a non-uniform time column.
+    columns, a force beyond :data:`hrcmap.sim.otg.MAX_FORCE` (file and row named), fewer
+    than two samples, or a non-uniform time column.
     """
     import pandas as pd
+
+    from ..sim import otg
 
     field = "--force"
     path = Path(path)
@@ -55,6 +111,11 @@ def read_force_csv(path) -> tuple[float, np.ndarray]:
             raise InputError(field, f"column '{name}' of {path.name} has a non-numeric or "
                                     f"missing value in data row {bad[0] + 1}: "
                                     f"{df[name].iloc[bad[0]]!r}")
+        big = np.nonzero(np.abs(v) > otg.MAX_FORCE)[0] if name != "t" else []
+        if len(big):
+            raise InputError(field, f"column '{name}' of {path.name} has {v[big[0]]:g} N in "
+                                    f"data row {big[0] + 1}: beyond {otg.MAX_FORCE:g} N the "
+                                    f"magnitude |F| is not representable")
         cols[name] = v
     t = cols["t"]
     if t.size < 2:
@@ -103,20 +164,21 @@ def simulate_cmd(force, out, f_th_up, f_th_down, eps_r, eps_f, V0, noise, seed, 
 
     from ..sim import otg
 
+    check_out_dir(out, _OWN, "otg simulate")
     prm = otg.OTGParams(f_th_up, f_th_up if f_th_down is None else f_th_down, eps_r, eps_f, V0)
     otg.validate_params(prm)
     if force == "sine":
         _, F = otg.sine_force(duration, dt, amplitude, period, direction_deg)
     else:
         dt, F = read_force_csv(force)
-    if not (np.isfinite(noise) and noise >= 0):
-        raise InputError("--noise", "must be >= 0")
+    if not (np.isfinite(noise) and 0 <= noise <= otg.MAX_FORCE):
+        raise InputError("--noise", f"must be >= 0 and at most {otg.MAX_FORCE:g} N")
     if seed < 0:
         raise InputError("--seed", f"must be >= 0, got {seed}")
     if noise > 0:
         F = F + noise * np.random.default_rng(seed).standard_normal(F.shape)
     r = otg.simulate(F, dt, prm)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     df = pd.DataFrame({
         "t": r["t"], "Fx": F[:, 0], "Fy": F[:, 1], "F_mag": np.linalg.norm(F, axis=1),
         "phase": r["phase"], "phase_name": np.array(otg.PHASES)[r["phase"]],
@@ -125,7 +187,8 @@ def simulate_cmd(force, out, f_th_up, f_th_down, eps_r, eps_f, V0, noise, seed, 
         "ax": r["acceleration"][:, 0], "ay": r["acceleration"][:, 1]})
     df.to_csv(out / "otg.csv", index=False)
     events = otg.transition_times(r["phase"], dt)
-    summary = {"force": force, "dt": dt, "n": int(F.shape[0]), "params": prm._asdict(),
+    summary = {"command": "otg simulate", "force": force, "dt": dt, "n": int(F.shape[0]),
+               "params": prm._asdict(),
                "noise": noise, "seed": seed, "transitions": len(events),
                "events": [{"t": e[0], "from": e[1], "to": e[2]} for e in events],
                "final_position": r["position"][-1].tolist()}

@@ -17,6 +17,10 @@ from .._errors import InputError
 
 __all__ = ["command", "parse_floats"]
 
+_OWN = frozenset({"trajectory.csv", "trajectory.png", "summary.json"})
+#: The API's field names -> this command's options.
+_OPTIONS = {"Q": "--Q", "R": "--R", "theta0": "--theta0-deg", "frame": "--frame"}
+
 
 def parse_floats(text: str, field: str, n: int | None = None) -> list[float]:
     """`text` such as ``"1,1e-11,1e-8,0.1"`` -> floats (exactly `n` of them when given);
@@ -72,7 +76,10 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
 
     q = parse_floats(Q, "--Q", 4)
     p = _params(g, f_O, f_A)
-    d = pb.lqr(q, R, frame, p, math.radians(theta0_deg))
+    try:
+        d = pb.lqr(q, R, frame, p, math.radians(theta0_deg))
+    except InputError as exc:  # name the option the user typed
+        raise InputError(_OPTIONS.get(exc.field, exc.field), exc.message) from None
     out = d.to_dict()
     out["controllability_condition"] = pb.controllability_condition(p)
     if as_json:
@@ -82,6 +89,9 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
                f"controllable {d.controllable}")
     for name, k in zip(d.state, d.K, strict=True):
         click.echo(f"  K[{name}] = {k:.6g}")
+    click.echo("  as J14 prints it (feedback on its stated coordinates): "
+               + ", ".join(f"K[{n}] = {k:.6g}"
+                           for n, k in zip(pb.STATE_AS_PRINTED, d.K_as_printed, strict=True)))
     for e in d.eigenvalues:
         click.echo(f"  closed-loop eigenvalue {e.real:.6g} {e.imag:+.6g}j")
 
@@ -109,6 +119,9 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
 def simulate_cmd(push, weights, out, frame, g, theta0_deg, duration, dt, amplitude, period,
                  V0, push_torque):
     """Closed loop (OTG + feed-forward + LQR) under a sine push, nonlinear and linear."""
+    from .otg import check_out_dir, make_out_dir
+
+    check_out_dir(out, _OWN, "penducobot simulate")
     _check_theta0(theta0_deg)
     import pandas as pd
 
@@ -126,9 +139,10 @@ def simulate_cmd(push, weights, out, frame, g, theta0_deg, duration, dt, amplitu
     keys = ("theta", "phi", "theta_dot", "phi_dot", "tau", "tau_ff", "u_fb", "e_theta", "e_phi")
     for tag, tr in (("nl", nl), ("lin", li)):
         cols.update({f"{k}_{tag}": tr[k] for k in keys})
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     pd.DataFrame(cols).to_csv(out / "trajectory.csv", index=False)
-    summary = {"design": res["design"].to_dict(), "weights": weights, "push": push,
+    summary = {"command": "penducobot simulate", "design": res["design"].to_dict(),
+               "weights": weights, "push": push,
                "amplitude": amplitude, "period": period, "V0": V0, "dt": dt,
                "duration": duration, "push_torque": push_torque,
                "metrics": {plant: {k: (v.tolist() if k == "final_state" else v)

@@ -70,6 +70,8 @@ __all__ = [
     "profile_extrema",
     "sine_force",
     "as_force_2d",
+    "MAX_FORCE",
+    "MAX_SEED",
     "run",
     "simulate",
     "count_transitions",
@@ -222,8 +224,9 @@ def sine_force(duration: float = 20.0, dt: float = 1e-3, amplitude: float = 10.0
         raise InputError("force.duration", f"must be > 0, got {duration!r}")
     if not (np.isfinite(period) and period > 0):
         raise InputError("force.period", f"must be > 0, got {period!r}")
-    if not np.isfinite(amplitude):
-        raise InputError("force.amplitude", f"must be finite, got {amplitude!r}")
+    if not (np.isfinite(amplitude) and abs(amplitude) <= MAX_FORCE):
+        raise InputError("force.amplitude", f"must be finite and at most {MAX_FORCE:g} N in "
+                                            f"size (|F| stays representable), got {amplitude!r}")
     if not np.isfinite(direction_deg):
         raise InputError("force.direction_deg", f"must be finite, got {direction_deg!r}")
     n = int(round(duration / dt)) + 1
@@ -236,10 +239,21 @@ def sine_force(duration: float = 20.0, dt: float = 1e-3, amplitude: float = 10.0
     return t, np.stack([mag * np.cos(ang), mag * np.sin(ang)], axis=-1)
 
 
+#: Largest force component accepted [N]: beyond it F_x^2 + F_y^2 overflows to inf and |F|
+#: with it (a push of 1e300 N would read as infinite and move nothing).
+MAX_FORCE = 1e150
+
+
 def as_force_2d(force) -> np.ndarray:
     """`force` samples as float64 (..., n, 2): a 1-D signal (n,) or (B, n) becomes (F, 0).
 
     A last axis of length 2 is read as (F_x, F_y).
+
+    **Arguments:** `force`: array-like of shape (n,), (n, 2), (B, n) or (B, n, 2) [N].
+
+    **Returns:** float64 array (n, 2) or (B, n, 2). **Raises:** InputError naming
+    ``force`` on non-numbers, a bad shape, non-finite samples or a component beyond
+    :data:`MAX_FORCE` (its |F| would not be representable).
     """
     try:
         F = np.asarray(force, dtype=np.float64)
@@ -254,6 +268,11 @@ def as_force_2d(force) -> np.ndarray:
                                   f"got {np.shape(force)}")
     if not np.all(np.isfinite(F)):
         raise InputError("force", "force samples must be finite")
+    big = np.abs(F) > MAX_FORCE
+    if big.any():
+        k = np.unravel_index(np.argmax(big), F.shape)
+        raise InputError("force", f"force sample {k[:-1]} = {F[k]:g} N is beyond "
+                                  f"{MAX_FORCE:g} N: its magnitude |F| is not representable")
     return F
 
 
@@ -476,7 +495,8 @@ def chatter(clean_force, dt: float, params: OTGParams, noise_std, n_seeds,
     - `dt`: sample time; `params`: :class:`OTGParams` with scalar or (N,) leaves.
     - `noise_std`: (N,) or scalar standard deviation per component [N].
     - `n_seeds`: (N,) or scalar number of noise realisations per point (>= 1).
-    - `seed`: base seed (the same seed gives the same numbers: sweeps resume identically).
+    - `seed`: base seed, a whole number in [0, :data:`MAX_SEED`] (the same seed gives the
+      same numbers: sweeps resume identically).
     - `max_seeds`: realisations to draw (default ``max(n_seeds)``); seeds beyond a point's
       own count are masked. Fixing it keeps one compiled shape across chunks.
 
@@ -500,7 +520,7 @@ def chatter(clean_force, dt: float, params: OTGParams, noise_std, n_seeds,
     ns = np.round(ns).astype(int)
     S = max(int(ns.max()), int(max_seeds or 0))
     prm_b = OTGParams(*(jnp.asarray(np.broadcast_to(v, (N,))) for v in prm))
-    noise = _noise(int(seed), S, Fb.shape[1])
+    noise = _noise(_whole(seed, "otg.seed", 0, MAX_SEED), S, Fb.shape[1])
     (nt, nr, pos), (nt0, nr0, pos0) = _chatter_kernel(jnp.asarray(Fb), noise, jnp.asarray(sig),
                                                       prm_b, float(dt))
     nt, nr, pos = np.asarray(nt, float), np.asarray(nr, float), np.asarray(pos)
@@ -549,14 +569,20 @@ SWEEP_OUTPUTS: dict[str, tuple[str, str]] = {
     "displacement_error_mean": ("m", "mean |final position noisy - clean|"),
 }
 
-_SWEEP_OPTIONS = {"duration": 20.0, "tail": 2.0, "dt": 1e-3, "seed": 0, "batch_size": 64}
+# tail is an int on purpose: the sweep engine's generic check refuses float options <= 0,
+# and tail = 0 is allowed (check_sweep_options checks it >= 0).
+_SWEEP_OPTIONS = {"duration": 20.0, "tail": 2, "dt": 1e-3, "seed": 0, "batch_size": 64}
+#: Largest noise seed (jax.random.PRNGKey takes a 32-bit seed reliably).
+MAX_SEED = 2**32 - 1
 _MAX_SAMPLES = 10**8  # samples per push; beyond this the force batch does not fit in memory
 
 
-def _whole(value, field: str, lo: int) -> int:
+def _whole(value, field: str, lo: int, hi: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int | float) or value != value \
-            or value != round(value) or value < lo:
-        raise InputError(field, f"must be a whole number >= {lo}, got {value!r}")
+            or value in (math.inf, -math.inf) or value != round(value) or value < lo \
+            or (hi is not None and value > hi):
+        rng = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise InputError(field, f"must be a whole number {rng}, got {value!r}")
     return int(value)
 
 
@@ -570,7 +596,7 @@ def check_sweep_options(options: dict, field: str = "simulate") -> None:
                 or v < 0 or (v == 0 and k != "tail"):
             sign = "non-negative" if k == "tail" else "positive"
             raise InputError(f"{field}.{k}", f"must be a {sign} finite number, got {v!r}")
-    _whole(opt["seed"], f"{field}.seed", 0)
+    _whole(opt["seed"], f"{field}.seed", 0, MAX_SEED)
     _whole(opt["batch_size"], f"{field}.batch_size", 1)
     n = (opt["duration"] + opt["tail"]) / opt["dt"]
     if n > _MAX_SAMPLES:

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from functools import partial
 from typing import NamedTuple
 
@@ -105,6 +106,7 @@ __all__ = [
     "controllability_condition",
     "uncontrollable_thetas",
     "LQRDesign",
+    "STATE_AS_PRINTED",
     "lqr",
     "PAPER_WEIGHTS",
     "feedforward",
@@ -438,7 +440,9 @@ class LQRDesign:
 
     ``K_stated`` is the same feedback on x = (th, phi, th', phi'); ``A``, ``B``, ``S``
     (Riccati solution) are in the frame's coordinates; ``eigenvalues`` are those of the
-    closed loop A - B K (coordinate-free).
+    closed loop A - B K (coordinate-free). :attr:`K_as_printed` is the quantity to set
+    beside the paper's printed gains: the feedback on J14's stated coordinates, in its
+    printed order (th, th', phi, phi') (design.md 2, "Which coordinates Q weights").
     """
 
     frame: str
@@ -457,20 +461,23 @@ class LQRDesign:
     ctrb_rank: int
 
     @property
-    def K_printed_order(self):
-        """K reordered as (z1, z1', z2, z2'), the layout of the paper's printed gains."""
-        return self.K[[0, 2, 1, 3]]
+    def K_as_printed(self):
+        """The feedback on J14's stated coordinates in its printed order,
+        ``K_stated`` on :data:`STATE_AS_PRINTED` = (theta, theta_dot, phi, phi_dot): what
+        the paper prints, whichever frame Q was applied in."""
+        return self.K_stated[[0, 2, 1, 3]]
 
     def to_dict(self) -> dict:
         """JSON-ready dict (complex eigenvalues as [re, im] pairs)."""
         return {
             "frame": self.frame,
-            "state": list(self.state),
+            # each gain beside the states its entries multiply (u = -sum K_i state_i)
             "K": self.K.tolist(),
+            "state": list(self.state),
             "K_stated": self.K_stated.tolist(),
             "state_stated": list(FRAMES["stated"]),
-            "K_printed_order": self.K_printed_order.tolist(),
-            "state_printed_order": [self.state[i] for i in (0, 2, 1, 3)],
+            "K_as_printed": self.K_as_printed.tolist(),
+            "state_as_printed": list(STATE_AS_PRINTED),
             "Q": np.diag(self.Q).tolist(),
             "R": self.R,
             "g": self.g,
@@ -483,6 +490,16 @@ class LQRDesign:
             "controllable": self.controllable,
             "ctrb_rank": self.ctrb_rank,
         }
+
+
+#: The order in which J14 prints its gains: its stated coordinates, positions first.
+STATE_AS_PRINTED = ("theta", "theta_dot", "phi", "phi_dot")
+
+
+def _weights_field(q, r) -> str:
+    # K(Q, R) depends on Q / R only: blame the weight farther from 1 in orders of magnitude.
+    qs = np.abs(np.log10(q[q > 0])) if np.any(q > 0) else np.zeros(1)
+    return "R" if abs(math.log10(r)) > qs.max() else "Q"
 
 
 def _check_weights(Q, R):
@@ -514,8 +531,14 @@ def lqr(Q=PAPER_WEIGHTS[1][0], R: float = PAPER_WEIGHTS[1][1], frame: str = "sta
       ``"paper"`` (Q on (th, th + al, th', th' + al'), the paper's actual computation).
     - `p`: physical parameters (g among them); `theta0`: design angle [rad] (-pi/4).
 
-    **Raises:** InputError on bad weights, an unknown frame, or when no stabilising
-    solution exists (uncontrollable, or Q not detectable).
+    **Returns:** an :class:`LQRDesign` whose closed loop is stable (every eigenvalue has
+    Re < -1e-9 of the largest modulus).
+
+    **Raises:** InputError on bad weights, an unknown frame, or when the design does not
+    stabilise: the linearisation is not stabilisable at `theta0` (field ``theta0``), or
+    the weights are beyond what the Riccati solver resolves or Q is not detectable (field
+    ``Q`` or ``R``, whichever is farther from 1 in orders of magnitude); the message gives
+    the offending closed-loop eigenvalue.
     """
     _check_frame(frame, ("stated", "paper"))
     q, r = _check_weights(Q, R)
@@ -526,18 +549,37 @@ def lqr(Q=PAPER_WEIGHTS[1][0], R: float = PAPER_WEIGHTS[1][1], frame: str = "sta
     A, B = linearize(theta0, pf, frame)
     ctr = controllability(A, B)
     Qm = np.diag(q)
+    field = _weights_field(q, r)
     try:
-        K, S, E = control.lqr(A, B, Qm, np.array([[r]]))
+        # Extreme weights make scipy warn (e.g. an invalid cast) on the way to a result
+        # that is checked below: the warning would be a second line on the CLI's stderr.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            K, S, E = control.lqr(A, B, Qm, np.array([[r]]))
     except Exception as exc:  # python-control raises several types
-        raise InputError("Q", f"no stabilising LQR solution for Q={q.tolist()}, R={r}: "
-                              f"{exc}") from None
+        raise InputError(field, f"no stabilising LQR solution for Q={q.tolist()}, R={r}: "
+                                f"{exc}") from None
     K = np.asarray(K, float).ravel()
+    ev = np.linalg.eigvals(A - B @ K[None, :])
+    top = ev[np.argmax(ev.real)] if np.all(np.isfinite(ev)) else complex(np.nan, 0.0)
+    # A marginal loop (an uncontrollable mode on the axis: Re ~ 1e-15) is not a design.
+    if not (top.real < -1e-9 * max(1.0, float(np.abs(ev).max()))):
+        where = f"closed-loop eigenvalue {top.real:.3g}{top.imag:+.3g}j is not in the open " \
+                f"left half-plane"
+        if not ctr["controllable"]:
+            raise InputError("theta0", f"the linearisation at theta0 = "
+                                       f"{math.degrees(theta0):g} deg (f_O = {pf.f_O:g}, "
+                                       f"f_A = {pf.f_A:g}) is not controllable and no "
+                                       f"stabilising gain exists: {where}")
+        raise InputError(field, f"no stabilising LQR design for Q={q.tolist()}, R={r:g}: "
+                                f"{where} (the weights' range is beyond what the Riccati "
+                                f"solver resolves)")
     T = frame_transform(frame)
     Ts = frame_transform("stated")
     # u = -K z = -K T y = -K T Ts^-1 x
     K_stated = K @ T @ np.linalg.inv(Ts) if frame != "stated" else K.copy()
     return LQRDesign(frame, FRAMES[frame], Qm, r, pf.g, float(theta0), A, B, K,
-                     np.asarray(S, float), K_stated, np.linalg.eigvals(A - B @ K[None, :]),
+                     np.asarray(S, float), K_stated, ev,
                      ctr["controllable"], ctr["rank"])
 
 
@@ -823,8 +865,9 @@ _SWEEP_OPTIONS = {"duration": 20.0, "dt": 1e-3, "plant": "nonlinear", "push_torq
 
 
 def check_sweep_options(options: dict, field: str = "simulate") -> None:
-    """Check the options of :func:`evaluate_sweep` (types and choices) without running
-    anything. **Raises:** InputError naming ``simulate.NAME``."""
+    """Check the options of :func:`evaluate_sweep` (types, choices, step count and the
+    geometry m, mu, l <= L, h) without running anything. **Raises:** InputError naming
+    ``simulate.NAME``."""
     opt = {**_SWEEP_OPTIONS, **options}
     if not isinstance(opt["plant"], str) or opt["plant"] not in ("nonlinear", "linear"):
         raise InputError(f"{field}.plant", f"unknown plant {opt['plant']!r}; choose "
@@ -840,6 +883,9 @@ def check_sweep_options(options: dict, field: str = "simulate") -> None:
                                         "larger dt or a shorter run")
     if opt["dt"] > opt["duration"]:
         raise InputError(f"{field}.dt", "must not exceed the duration")
+    # The geometry too (l <= L, ...): refused here, before the sweep writes its store.
+    validate_params(PenducobotParams(**{k: opt[k] for k in ("m", "mu", "l", "L", "h")}),
+                    prefix=field)
 
 
 _MAX_SAMPLES = 10**8  # RK4 steps per push; beyond this the batch does not fit in memory
@@ -895,7 +941,7 @@ def evaluate_sweep(params: dict, options: dict) -> dict:
             d = lqr([P[f"q{j}"][i] for j in (1, 2, 3, 4)], P["r"][i], frame, p_i,
                     math.radians(P["theta0_deg"][i]))
         except InputError as exc:
-            if exc.field in ("Q", "R") and "no stabilising" in exc.message:
+            if exc.field in ("Q", "R", "theta0") and "no stabilising" in exc.message:
                 out["controllable"][i] = float(controllability(
                     *linearize(math.radians(P["theta0_deg"][i]), p_i, "stated"))["controllable"])
                 continue

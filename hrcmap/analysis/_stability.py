@@ -308,12 +308,11 @@ ANALYSIS_VARIABLES = {
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz)"),
     "spectral_abscissa": ("1/s", "max Re(lambda) of A"),
     "criterion_stable": ("", "the paper's criterion det S > 0 (Z23 eq. 26)"),
-    "boundary": ("", "paper's criterion vs exact verdict: 0 stable, 1 unstable and the "
-                     "criterion agrees (det S <= 0), 2 unstable although the criterion "
-                     "says stable (det S > 0)"),
-    "instability": ("", "how the point is unstable: 0 stable, 1 real (the rightmost "
-                        "eigenvalue is real: exponential growth), 2 oscillatory (a complex "
-                        "pair is rightmost)"),
+    # (descriptions are plot titles: keep them under ~100 characters)
+    "boundary": ("", "criterion vs exact: 0 stable, 1 unstable with det S <= 0 (agrees), "
+                     "2 unstable with det S > 0"),
+    "instability": ("", "0 stable, 1 real (rightmost eigenvalue real: exponential), "
+                        "2 oscillatory (complex pair rightmost)"),
     "hurwitz_delta3": ("", "Hurwitz determinant Delta3 (0 where a complex pair is on the "
                            "imaginary axis)"),
     "det_S": ("", "det S = a4 (0 where a real eigenvalue is at zero)"),
@@ -328,15 +327,15 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
     """All analysis variables of :data:`ANALYSIS_VARIABLES` for one point (or elementwise).
 
     Pure and elementwise: works on scalars, on broadcast arrays and under ``jax.vmap``.
-    ``abscissa=False`` skips the spectral abscissa (the only costly variable: a quartic's
-    rightmost root), for verdict-only maps.
+    ``abscissa=False`` skips the spectral abscissa and the instability kind (the only costly
+    variables: they need the quartic's rightmost root), for verdict-only maps.
 
     **Arguments:**
 
     - `p`: :class:`CoupledParams` with scalar or jax-array leaves (broadcast elementwise).
     - `environment`: ``"none"`` (default), ``"spring"`` (its K_RE and D_RE enter through the
       force sensor) or ``"wall"`` (analysed out of contact, like ``"none"``).
-    - `abscissa`: also compute ``spectral_abscissa`` (default True).
+    - `abscissa`: also compute ``spectral_abscissa`` and ``instability`` (default True).
 
     **Returns:** a dict keyed as :data:`ANALYSIS_VARIABLES` (without
     ``spectral_abscissa`` and ``instability`` when `abscissa` is False: both need the
@@ -390,7 +389,8 @@ def analyze(p: CoupledParams, environment: str = "none",
 
     - `p`: parameters whose leaves are scalars or arrays of broadcastable shapes.
     - `environment`: ``"none"``, ``"spring"`` (included in A) or ``"wall"`` (out of contact).
-    - `abscissa`: also compute ``spectral_abscissa`` (the costly part; sweeps always do).
+    - `abscissa`: also compute ``spectral_abscissa`` and ``instability`` (the costly part,
+      the quartic's rightmost root; sweeps always do).
     - `chunk`: points per kernel call (memory is bounded by it, not by the batch).
 
     **Returns:** a dict of numpy arrays of the broadcast shape, keys as

@@ -304,3 +304,12 @@ def test_penducobot_sweep_geometry_checked_before_writing(tmp_path):
                                 'values = [1.0, 2.0]\n[simulate]\nduration = 1.0\nl = 6.0\n')
     assert res.exit_code == 2 and "simulate.l" in res.output, res.output
     assert not out.exists()
+
+
+@pytest.mark.parametrize("kind", ["otg", "penducobot"])
+def test_sweep_force_beyond_representable_is_refused_before_writing(tmp_path, kind):
+    res, out = _sweep(tmp_path, f'[model]\nkind = "{kind}"\namplitude = 1e300\n'
+                                '[sweep.eps_r]\nvalues = [0.5, 0.6]\n'
+                                '[simulate]\nduration = 1.0\n')
+    assert res.exit_code == 2 and "model.amplitude" in res.output, res.output
+    assert not out.exists()

@@ -548,12 +548,13 @@ SWEEP_PARAMETERS: dict[str, tuple[float, float, float, str]] = {
     "f_th": (4.475, 0.0, math.inf, "rise threshold f_th_up on |F| [N] (J14: 4.475 N)"),
     "hysteresis": (0.0, 0.0, math.inf,
                    "hysteresis width f_th_up - f_th_down [N], <= f_th (J14: 0)"),
-    "noise": (0.2, 0.0, math.inf, "std of white force noise per component and sample [N]"),
+    # Forces up to MAX_FORCE: beyond it |F| is not representable (as_force_2d).
+    "noise": (0.2, 0.0, MAX_FORCE, "std of white force noise per component and sample [N]"),
     "n_seeds": (8.0, 1.0, 1000.0, "noise realisations per point (rounded to an integer)"),
     "eps_r": (0.6, 0.0, math.inf, "rise duration [s] (J14: 0.6 s)"),
     "eps_f": (0.3, 0.0, math.inf, "fall duration [s] (J14: 0.3 s)"),
     "V0": (0.2, 0.0, math.inf, "cruise speed (hrcmap default 0.2)"),
-    "amplitude": (10.0, 0.0, math.inf, "amplitude of the sine push [N] (hrcmap default)"),
+    "amplitude": (10.0, 0.0, MAX_FORCE, "amplitude of the sine push [N] (hrcmap default)"),
     "period": (10.0, 0.0, math.inf, "period of the sine push [s] (hrcmap default)"),
 }
 

@@ -795,9 +795,9 @@ def _j14_tracking(size) -> list[Section]:
                 f"N m. Closed-loop eigenvalues of the design: slowest real part "
                 f"{np.max(d.eigenvalues.real):.3g} 1/s. The paper's own computation (Q "
                 f"applied in the wrong coordinates, design.md 2) gives a slowest real part "
-                f"of {np.max(paper.eigenvalues.real):.3g} 1/s and gains "
-                f"{np.round(paper.K_stated, 1).tolist()} against "
-                f"{np.round(d.K_stated, 1).tolist()}.")
+                f"of {np.max(paper.eigenvalues.real):.3g} 1/s and gains on (θ, dθ/dt, φ, "
+                f"dφ/dt), as the paper prints them, {np.round(paper.K_as_printed, 1).tolist()} "
+                f"against {np.round(d.K_as_printed, 1).tolist()}.")
         if "diverged" in m:
             text += f" Diverged: {bool(m['diverged'])}."
         out.append(Section(f"Fig. {7 + w}: tracking with weighting {w}", [

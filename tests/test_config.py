@@ -177,8 +177,11 @@ def test_store_size_limit_and_free_space(tmp_path, monkeypatch):
     assert exc.value.field == "--allow-large" and " GB (uncompressed" in exc.value.message
     monkeypatch.setattr("shutil.disk_usage", lambda p: Usage(10**12, 0, 10**9))
     with pytest.raises(InputError) as exc:
-        check_store_size(cfg, out, allow_large=True)  # the flag does not lift this one
+        check_store_size(cfg, out, allow_large=False)  # no room: refused first
     assert exc.value.field == "--out" and "1 GB free" in exc.value.message
+    assert "--allow-large" in exc.value.message
+    # The estimate is uncompressed (an upper bound): the flag is the user's call.
+    assert check_store_size(cfg, out, allow_large=True) == estimate_store_bytes(cfg)
     assert cfg.size == 10**10
     big = parse_config(_with(sweep={k: {"start": 1.0, "stop": 2.0, "num": 10**6}
                                     for k in ("K_Rp", "K_Rf", "K_Rd", "K_Hp")}))
@@ -314,7 +317,7 @@ def test_run_with_odd_family_and_pi_reads_back(tmp_path):
     np.testing.assert_array_equal(ds["K_Hd"].values, [10 * math.pi, 50.0])
     np.testing.assert_allclose(ds["K_Rp"].values, 10 * math.sin(math.pi / 3), rtol=1e-15)
     assert run_fixed_values(ds)["theta_mod"] == math.pi / 3
-    assert load_run(run)[1]["theta_mod"] == math.pi / 3
+    assert load_run(run)[1].fixed["theta_mod"] == math.pi / 3
     res = CliRunner().invoke(cli, ["certify", str(run), "--quiet"])
     assert res.exit_code == 0, res.output
 

@@ -431,3 +431,10 @@ def test_lock_is_released_when_a_command_fails(config, reference, tmp_path):
     t.start()
     t.join(60)
     assert box["r"].exit_code == 0
+
+
+def test_huge_grid_is_refused_with_the_estimate_and_the_flag(config, tmp_path):
+    run = tmp_path / "run"
+    line = one_line_error(sweep(config, run, "--set", "sweep.K_Rp.num=100000000"))
+    assert "--allow-large" in line and "GB" in line
+    assert not run.exists()

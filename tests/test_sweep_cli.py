@@ -159,11 +159,13 @@ def test_killed_run_resumes_to_the_same_store(tmp_path):
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list((part / "chunks").glob("*.done"))) < 1:
-        time.sleep(0.05)
+        time.sleep(0.002)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     done = len(list((part / "chunks").glob("*.done")))
-    assert done >= 1
+    manifest = json.loads((part / "manifest.json").read_text())
+    # The kill landed mid-run: some chunks done, not all, the run not marked complete.
+    assert 1 <= done < manifest["n_chunks"] and not manifest.get("complete")
     res = _grid(part, "--resume")
     assert res.exit_code == 0, res.output
     _assert_same(full, part)

@@ -7,6 +7,7 @@ from helpers import PAPER
 
 from hrcmap.analysis import analyze
 from hrcmap.sim import CoupledParams, system_matrices
+from hrcmap.sweeps import parse_config
 from hrcmap.validation import pick_points
 
 
@@ -20,7 +21,9 @@ def test_unstable_det_s_positive_pick_is_named_by_det_s():
                                                   "force_eq", "mode")},
                     coords={"K_Rp": kp, "K_Rf": kf})
     ds.attrs["config_toml"] = "[model]\n" + "".join(f"{k} = {v}\n" for k, v in PAPER.items())
-    picks = dict(pick_points(ds, {}))
+    cfg = parse_config({"model": dict(PAPER), "sweep": {"K_Rp": {"values": kp.tolist()},
+                                                        "K_Rf": {"values": kf.tolist()}}})
+    picks = dict(pick_points(ds, cfg))
     assert not any("flutter side" in label for label in picks), picks
     pt = picks["unstable (det S > 0 side)"]
     p = CoupledParams.create(**{**PAPER, **pt})

@@ -23,10 +23,12 @@ __all__ = ["command"]
 @click.option("--chunk-points", type=int, default=None, help="points per chunk (memory)")
 @click.option("--executor", default="local", show_default=True, help="local or dask")
 @click.option("--scheduler", default=None, help="Dask scheduler address (executor dask)")
+@click.option("--allow-large", is_flag=True,
+              help="start even if the estimated store is above 2 GB or the free space")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--max-chunks", type=int, default=None, hidden=True)
-def command(config, example, out, sets, resume, chunk_points, executor, scheduler, quiet,
-            max_chunks):
+def command(config, example, out, sets, resume, chunk_points, executor, scheduler, allow_large,
+            quiet, max_chunks):
     """Sweep the parameters of CONFIG.toml over their grid and store the maps.
 
     Writes RUN_DIR/sweep.zarr (an xarray Dataset, dimensions named after the swept
@@ -43,6 +45,7 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
     else:
         cfg = load_config(config, sets)
     ds = run_sweep(cfg, out, resume=resume, chunk_points=chunk_points, executor=executor,
-                   scheduler=scheduler, progress=not quiet, max_chunks=max_chunks)
+                   scheduler=scheduler, progress=not quiet, max_chunks=max_chunks,
+                   allow_large=allow_large)
     click.echo(f"wrote {Path(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
                f"({', '.join(cfg.dims)}), {len(ds.data_vars)} variables")

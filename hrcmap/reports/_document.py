@@ -728,7 +728,7 @@ def run_document(run_dir: str | Path) -> Document:
                  "(Hurwitz Δ3 = 0) before det S = 0; deeper in, the growth may be real.")],
             figs))
         if dims == ["theta_mod"]:
-            fixed = {**_defaults(), **_fixed(ds)}
+            fixed = _point_values(run_dir, ds)  # as the sweep used them (scenario included)
             thc = float(critical_theta(fixed["K_Hp"], fixed["K_Hf"], fixed["K_HR"]))
             ffig = theta_figure(ds, key="force_map", theta_c=thc)
         else:
@@ -762,16 +762,14 @@ def run_document(run_dir: str | Path) -> Document:
                     "(design.md sections 1–4).", meta, sections)
 
 
-def _defaults() -> dict:
-    from ..sim._params import PARAMETERS
+def _point_values(run_dir, ds) -> dict[str, float]:
+    """Every parameter's value at the run's first grid point, by the sweep's own merge
+    (:meth:`hrcmap.sweeps.Run.point_values`); parameters not swept hold everywhere."""
+    from ..sweeps import Run
 
-    return {n: s.default for n, s in PARAMETERS.items()}
-
-
-def _fixed(ds) -> dict:
-    from ._figures import run_fixed_values
-
-    return {k: v for k, v in run_fixed_values(ds).items() if isinstance(v, (int, float))}
+    first = {d: np.atleast_1d(np.asarray(ds[d].values).ravel()[:1]) for d in ds.dims}
+    vals = Run.open(run_dir, verify=False).point_values(first)
+    return {k: float(np.asarray(v).ravel()[0]) for k, v in vals.items()}
 
 
 def _summary_text(ds) -> str:

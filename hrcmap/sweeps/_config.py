@@ -563,8 +563,8 @@ def estimate_store_bytes(cfg: SweepConfig) -> int:
 
 def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -> int:
     """Refuse a store that would not fit: above the free space of the filesystem holding
-    `out_dir` (or its nearest existing parent) always, above :data:`STORE_LIMIT_BYTES`
-    unless `allow_large`. Creates nothing.
+    `out_dir` (or its nearest existing parent) or above :data:`STORE_LIMIT_BYTES`, unless
+    `allow_large` (the estimate is uncompressed, an upper bound). Creates nothing.
 
     **Arguments:**
 
@@ -585,10 +585,11 @@ def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -
         free = shutil.disk_usage(parent).free
     except OSError:  # cannot tell (e.g. no permission): the limit below still applies
         free = None
-    if free is not None and est > free:
+    if free is not None and est > free and not allow_large:
+        # The estimate is an upper bound (chunks compress): the flag lifts this check too.
         raise InputError("--out", f"{what}, more than the {_human(free)} free on the "
                                   f"filesystem of {parent}; choose a smaller grid or another "
-                                  "--out")
+                                  "--out, or pass --allow-large if it compresses to fit")
     if est > STORE_LIMIT_BYTES and not allow_large:
         raise InputError("--allow-large", f"{what}, above the {_human(STORE_LIMIT_BYTES)} "
                                           "limit; pass --allow-large to write it anyway, or "

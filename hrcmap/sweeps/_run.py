@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import InputError
-from ._config import SweepConfig, parse_config
+from ._config import SweepConfig, check_store_size, parse_config
 from ._kinds import KINDS
 from ._runs import (
     MANIFEST,
@@ -294,7 +294,7 @@ def _repair_markers(out: Path, cfg: SweepConfig, plan: ChunkPlan, manifest: dict
 def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
               chunk_points: int | None = None, executor: str = "local",
               scheduler: str | None = None, progress: bool = True,
-              max_chunks: int | None = None):
+              max_chunks: int | None = None, allow_large: bool = False):
     """Run (or resume) a sweep into ``out``; returns the dataset (lazily opened).
 
     Holds the run directory's lock throughout; on resume every finished chunk's files
@@ -312,6 +312,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
       started).
     - `progress`: show a progress bar on stderr.
     - `max_chunks`: stop after this many chunks (for tests of interruption).
+    - `allow_large`: start a run whose estimated store exceeds the size limit or the free
+      space (:func:`~hrcmap.sweeps._config.check_store_size`).
 
     Raises :class:`InputError` for bad input (nothing written) and
     :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten.
@@ -325,6 +327,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
         raise InputError("--max-chunks", "must be at least 1")
     out = Path(out)
     fresh = check_out_dir(out, resume, cfg)
+    if fresh:
+        check_store_size(cfg, out, allow_large)
     client, cluster = _connect(executor, scheduler)
     try:
         out.mkdir(parents=True, exist_ok=True)

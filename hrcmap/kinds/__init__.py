@@ -1,0 +1,1 @@
+"""Model kinds defined in the sweep configuration (e.g. ``kind = "linear"``)."""

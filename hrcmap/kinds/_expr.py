@@ -373,7 +373,7 @@ def compile_expr(text: str | int | float, names: Iterable[str], field: str, *,
     names = set(names)
     if isinstance(text, bool) or not isinstance(text, str | int | float):
         raise InputError(field, f"must be a number or a string expression, got "
-                                f"{_tok(repr(text))}")
+                                f"{repr(text)[:60]}")
     if not isinstance(text, str):
         if not math.isfinite(text):
             raise InputError(field, "must be finite (got a NaN or infinity)")
@@ -430,7 +430,7 @@ def check_name(name: Any, field: str, *, states: Iterable[str] = ()) -> str:
     **Raises:** :class:`~hrcmap.InputError` naming `field` and the name.
     """
     if not isinstance(name, str):
-        raise InputError(field, f"must be a name (a string), got {_tok(repr(name))}")
+        raise InputError(field, f"must be a name (a string), got {repr(name)[:60]}")
     if not (name.isascii() and name.isidentifier()) or name.startswith("_"):
         raise InputError(field, f"{_tok(name)} is not a valid name: use ASCII letters, "
                                 "digits and '_', starting with a letter")
@@ -438,7 +438,13 @@ def check_name(name: Any, field: str, *, states: Iterable[str] = ()) -> str:
         raise InputError(field, f"{_tok(name)} is a Python keyword; choose another name")
     if len(name) > 64:
         raise InputError(field, f"{_tok(name)} is longer than 64 characters")
-    if name in reserved_names(states):
-        raise InputError(field, f"{_tok(name)} is reserved (a function, constant, model "
-                                "key or output variable name); choose another name")
+    if name in RESERVED:
+        what = ("a function of the entry language" if name in FUNCTIONS
+                else "a constant of the entry language" if name in CONSTANTS
+                else "an output variable" if name in OUTPUT_NAMES else "a [model] key")
+        raise InputError(field, f"{_tok(name)} is reserved ({what}); choose another name")
+    for s in states:
+        if name in (s + suf for suf in STATE_SUFFIXES):
+            raise InputError(field, f"{_tok(name)} is reserved (an output variable of state "
+                                    f"{_tok(s)}); choose another name")
     return name

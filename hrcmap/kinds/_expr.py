@@ -353,7 +353,7 @@ class _Checker:
 
 def compile_expr(text: str | int | float, names: Iterable[str], field: str, *,
                  unknown_hint: str = "; declare it in [model.parameters]") -> Expr:
-    """Parse and check one entry (design.md, ``linear`` kind); never calls :func:`eval`.
+    """Parse and check one entry of the ``linear`` kind (issue #11); never calls :func:`eval`.
 
     **Arguments:**
 
@@ -381,6 +381,10 @@ def compile_expr(text: str | int | float, names: Iterable[str], field: str, *,
     if len(text) > MAX_LENGTH:
         raise InputError(field, f"is {len(text)} characters long; at most {MAX_LENGTH} "
                                 f"are accepted (offending token {_tok(text[:20])})")
+    bad = next((ch for ch in text if not ch.isprintable() and ch not in "\n\r\t"), None)
+    if bad is not None:
+        raise InputError(field, f"contains a control character: offending token "
+                                f"{_tok(bad)}; {_HELP}")
     if not text.strip():
         raise InputError(field, "is empty; give a number or an expression such as '-k/m'")
     try:

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from hrcmap import InputError
 from hrcmap.cli import cli
-from hrcmap.cli.params import KIND_NAMES
+from hrcmap.kinds import KINDS
 from hrcmap.sweeps import run_sweep
 from hrcmap.sweeps._config import (
     EXAMPLES,
@@ -28,7 +28,6 @@ from hrcmap.sweeps._config import (
     resolve_numbers,
     to_toml,
 )
-from hrcmap.sweeps._kinds import KINDS
 
 BASE = {"model": {"K_Hd": 50.0}, "sweep": {"K_Rp": {"start": 0.0, "stop": 10.0, "num": 3}}}
 REGION = {"kind": "region", "K_nor": 10.0, "theta_mod": [0.0, 0.1]}
@@ -283,14 +282,14 @@ def test_set_paths():
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_params_lists_each_kind_and_the_hint_points_there(kind):
-    assert tuple(KINDS) == KIND_NAMES
     res = CliRunner().invoke(cli, ["params", "--kind", kind])
     assert res.exit_code == 0, res.output
-    names = [line.split()[0] for line in res.output.splitlines()]
-    assert names == list(KINDS[kind].parameters)
+    names = [line.split()[0] for line in res.output.splitlines() if not line.startswith("#")]
+    assert names == list(KINDS[kind].parameters())
     with pytest.raises(InputError) as exc:
         parse_config({"model": {"kind": kind, "bogus_param": 1.0},
-                      "sweep": {names[0]: {"values": [KINDS[kind].parameters[names[0]].default]}}})
+                      "sweep": {names[0]: {"values": [
+                          KINDS[kind].parameters()[names[0]].default]}}})
     assert exc.value.message.endswith(f"`hrcmap params --kind {kind}` lists them")
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from hrcmap._errors import InputError
 from hrcmap._x64 import float64
+from hrcmap.kinds import otg as otg_kind
 from hrcmap.sim import otg
 
 DT = 1e-3
@@ -226,7 +227,7 @@ def test_bad_input_raises_input_error():
 
 
 def _sweep_params(n, **over):
-    P = {k: np.full(n, v[0]) for k, v in otg.SWEEP_PARAMETERS.items()}
+    P = {k: np.full(n, v[0]) for k, v in otg_kind.SWEEP_PARAMETERS.items()}
     P.update({k: np.asarray(v, float) for k, v in over.items()})
     return P
 
@@ -234,18 +235,18 @@ def _sweep_params(n, **over):
 def test_sweep_adapter_shapes_determinism_and_trend():
     P = _sweep_params(4, hysteresis=[0.0, 0.5, 1.5, 2.0], n_seeds=[4, 4, 2, 3])
     opts = {"duration": 10.0}
-    out = otg.evaluate_sweep(P, opts)
-    assert set(out) == set(otg.SWEEP_OUTPUTS)
+    out = otg_kind.evaluate_sweep(P, opts)
+    assert set(out) == set(otg_kind.SWEEP_OUTPUTS)
     assert all(v.shape == (4,) and v.dtype == np.float64 for v in out.values())
     # every fall ends inside the horizon (2 s of quiet tail): two pushes, 8 transitions
     assert np.all(out["transitions_clean"] == 8)
     assert out["spurious_mean"][0] > 0
     assert out["spurious_mean"][2] == 0 and out["spurious_mean"][3] == 0
     # chunking does not change the numbers (a resumed sweep is identical)
-    chunked = otg.evaluate_sweep(P, {**opts, "batch_size": 3})
+    chunked = otg_kind.evaluate_sweep(P, {**opts, "batch_size": 3})
     for k in out:
         np.testing.assert_array_equal(out[k], chunked[k])
     with pytest.raises(InputError):
-        otg.evaluate_sweep(_sweep_params(1, hysteresis=[5.0]), opts)
+        otg_kind.evaluate_sweep(_sweep_params(1, hysteresis=[5.0]), opts)
     with pytest.raises(InputError):
-        otg.evaluate_sweep(P, {"nonsense": 1})
+        otg_kind.evaluate_sweep(P, {"nonsense": 1})

@@ -13,6 +13,7 @@ import sympy as sp
 
 from hrcmap._errors import InputError
 from hrcmap._x64 import float64
+from hrcmap.kinds import penducobot as pb_kind
 from hrcmap.sim import penducobot as pb
 
 TH0 = -math.pi / 4
@@ -311,7 +312,7 @@ def test_batched_closed_loop_equals_point_by_point():
 
 
 def _sweep_params(n, **over):
-    P = {k: np.full(n, v[0]) for k, v in pb.SWEEP_PARAMETERS.items()}
+    P = {k: np.full(n, v[0]) for k, v in pb_kind.SWEEP_PARAMETERS.items()}
     P.update({k: np.asarray(v, float) for k, v in over.items()})
     return P
 
@@ -322,16 +323,16 @@ def test_sweep_adapter():
                       q4=[0.1, 1e-3, 1.0], frame=[0, 1, 0], theta0_deg=[-45, -45, 0],
                       f_O=[0.8, 0.8, 0.0], f_A=[0.8, 0.8, 0.0])
     opts = {"duration": 4.0, "dt": DT}
-    out = pb.evaluate_sweep(P, opts)
-    assert set(out) == set(pb.SWEEP_OUTPUTS)
+    out = pb_kind.evaluate_sweep(P, opts)
+    assert set(out) == set(pb_kind.SWEEP_OUTPUTS)
     assert all(v.shape == (3,) for v in out.values())
     assert out["diverged"].tolist() == [0.0, 0.0, 1.0]
     assert np.isnan(out["theta_err_peak"][2]) and out["controllable"].tolist() == [1, 1, 0]
     assert out["spectral_abscissa"][0] < 0 and out["torque_peak"][0] > 0
     d = pb.lqr(*pb.PAPER_WEIGHTS[1])
     assert out["fastest_pole"][0] == pytest.approx(np.abs(d.eigenvalues).max())
-    again = pb.evaluate_sweep(P, {**opts, "batch_size": 1})
+    again = pb_kind.evaluate_sweep(P, {**opts, "batch_size": 1})
     for k in out:
         np.testing.assert_array_equal(out[k], again[k])
     with pytest.raises(InputError):
-        pb.evaluate_sweep(P, {"plant": "quantum"})
+        pb_kind.evaluate_sweep(P, {"plant": "quantum"})

@@ -8,6 +8,7 @@ import pytest
 from click.testing import CliRunner
 
 from hrcmap.cli import cli
+from hrcmap.kinds import otg as otg_kind
 from hrcmap.sim import otg
 from hrcmap.sweeps import open_run
 
@@ -64,7 +65,7 @@ def test_otg_chatter_sweep_matches_the_module(tmp_path):
     # Independent count: the same push and noise samples through a plain-python automaton.
     import jax
 
-    dt, duration, tail, f_th = 1e-3, 6.0, 2.0, otg.SWEEP_PARAMETERS["f_th"][0]
+    dt, duration, tail, f_th = 1e-3, 6.0, 2.0, otg_kind.SWEEP_PARAMETERS["f_th"][0]
     t = np.arange(round((duration + tail) / dt) + 1) * dt
     clean = 10.0 * np.sin(2 * np.pi * t / 10.0) * (t <= duration + 0.5 * dt)
     with jax.enable_x64(True):
@@ -84,11 +85,11 @@ def test_otg_chatter_sweep_matches_the_module(tmp_path):
         assert ds["chatter_fraction"].values[i] == pytest.approx(np.mean(spur != 0), abs=1e-12)
         assert ds["rises_mean"].values[i] == pytest.approx(np.mean([r for _, r in noisy]))
     assert ds["spurious_mean"].values[0] > 0  # the noise does make it chatter
-    direct = otg.evaluate_sweep(
-        {k: np.full(2, v[0]) for k, v in otg.SWEEP_PARAMETERS.items()}
+    direct = otg_kind.evaluate_sweep(
+        {k: np.full(2, v[0]) for k, v in otg_kind.SWEEP_PARAMETERS.items()}
         | {"hysteresis": np.array([0.0, 1.5]), "n_seeds": np.full(2, 4.0),
            "noise": np.full(2, 0.2)}, {"duration": 6.0})
-    for k in otg.SWEEP_OUTPUTS:
+    for k in otg_kind.SWEEP_OUTPUTS:
         np.testing.assert_allclose(ds[k].values, direct[k], err_msg=k)
     # Hysteresis removes the chatter that noise near the threshold causes.
     assert ds["spurious_mean"].values[1] < ds["spurious_mean"].values[0]

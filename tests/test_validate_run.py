@@ -171,7 +171,7 @@ def test_report_and_validate_on_other_kinds(kind_runs, tmp_path, kind):
     assert (run / "report.pdf").stat().st_size > 0
     out = tmp_path / "val"
     line = one_error_line(invoke("validate", run, "--out", out), "RUN_DIR")
-    assert f"'{kind}' run" in line and "coupled only" in line
+    assert f"kind '{kind}' cannot be validated" in line and "kinds that can: coupled" in line
     assert not out.exists()
 
 

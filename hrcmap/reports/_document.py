@@ -666,24 +666,22 @@ def run_document(run_dir: str | Path) -> Document:
     """The report of one sweep run: configuration and versions, stability map (exact and
     paper-criterion boundaries, mode regions, criterion-wrong cells highlighted), spectral
     abscissa, equilibrium force, simulated maps when present, the optional sections of
-    :data:`SECTION_PROVIDERS` and the cross-check table. A run of another kind of
-    :data:`REPORT_KINDS` (``otg``, ``penducobot``) gets its configuration and versions, a
-    table and maps of its stored variables.
+    :data:`SECTION_PROVIDERS` and the cross-check table. A run of a kind without the
+    stability-report capability (``otg``, ``penducobot``, ...) gets its configuration and
+    versions, a table and maps of its stored variables.
 
     **Arguments:** `run_dir`: a complete sweep run (:func:`require_complete`). **Returns:**
     the :class:`Document` (call its ``close()`` when done with the figures).
     """
     from .. import __version__
     from ..analysis import critical_theta
-    from ..sweeps import open_run
+    from ..sweeps import Run
 
     run_dir = Path(run_dir)
-    manifest = require_complete(run_dir)
-    ds = open_run(run_dir).load()
-    kind = str(ds.attrs.get("kind", "coupled"))
-    if kind not in REPORT_KINDS:
-        raise InputError("RUN_DIR", f"{run_dir} is a '{kind}' run; `hrcmap report` supports "
-                                    f"the kinds {', '.join(REPORT_KINDS)}")
+    run = Run.open(run_dir)
+    manifest, model, kind = run.manifest, run.cfg.model, run.kind
+    ds = run.dataset().load()
+    full = model.can("stability_report")
     ctx = RunContext(run_dir, ds, manifest, load_certificates(run_dir),
                      load_validation(run_dir))
     swept = ctx.swept
@@ -695,7 +693,7 @@ def run_document(run_dir: str | Path) -> Document:
     run_rows = [["model kind", str(ds.attrs.get("kind", "coupled"))],
                 ["environment", str(ds.attrs.get("environment", "none"))],
                 ["scenario", str(_scenario_of(ds) or "none (analysis only)")
-                 if kind == "coupled" else "—"],
+                 if full else "—"],
                 ["complete", _num(manifest.get("complete"))],
                 ["wall time (s)", _num(manifest.get("wall_time_s"))],
                 ["points per second", _num(manifest.get("points_per_second"))],
@@ -709,7 +707,7 @@ def run_document(run_dir: str | Path) -> Document:
                 Table("Versions", ["package", "version"],
                       [[k, str(v)] for k, v in versions.items()])],
         preformatted=ds.attrs.get("config_toml", "(no configuration stored)"))]
-    if kind != "coupled":
+    if not full:  # a kind without the coupled model's maps: its stored variables
         sections += _kind_sections(ds, kind)
         return Document(f"hrcmap report: {run_dir.name}",
                         f"The stored variables of one '{kind}' sweep.", meta, sections)
@@ -788,11 +786,6 @@ def _instability_text(ds, sel) -> str:
     k = np.asarray(ds["instability"].values)[sel]
     return (f"; of these {int((k == 2).sum())} grow by oscillation (a complex pair is "
             f"rightmost) and {int((k == 1).sum())} through a real eigenvalue")
-
-
-#: Model kinds ``hrcmap report`` can describe: the coupled model in full; the others with
-#: their configuration, versions and a map of every stored variable.
-REPORT_KINDS = ("coupled", "otg", "penducobot")
 
 
 def require_complete(run_dir: str | Path) -> dict:

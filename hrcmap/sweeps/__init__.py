@@ -11,9 +11,9 @@ Public API:
 - :func:`augment_run`, :func:`certify_run`: add per-point variables to a finished run.
 """
 
+from ..kinds import KINDS
 from ._augment import augment_run, certify_run
 from ._config import EXAMPLES, SweepConfig, apply_set, example_text, load_config, parse_config
-from ._kinds import KINDS
 from ._run import ChunkPlan, plan_chunks, run_chunk, run_sweep
 from ._runs import Run, RunError, check_run, open_run
 

@@ -14,7 +14,6 @@ import numpy as np
 import xarray as xr
 
 from .._errors import InputError
-from ._kinds import KINDS
 from ._runs import (
     MARKERS,
     STORE,
@@ -31,7 +30,7 @@ __all__ = ["augment_run", "certify_run"]
 
 def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np.ndarray]],
                 variables: dict[str, tuple[str, str, str]], progress: bool = True,
-                kinds: tuple[str, ...] = ("coupled",), desc: str = "augment") -> xr.Dataset:
+                capability: str = "certificates", desc: str = "augment") -> xr.Dataset:
     """Compute `variables` for every point of a complete run and add them to its store.
 
     Every root attribute and every existing variable stays byte-identical. The run's
@@ -47,7 +46,8 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
       :class:`~hrcmap.sweeps._runs.Run` (its ``cfg``, ``environment``).
     - `variables`: name -> (dtype, unit, description) of what `compute` returns.
     - `progress`: show a progress bar over the run's chunks.
-    - `kinds`: the model kinds `compute` supports; another kind exits 2 naming them.
+    - `capability`: what the run's kind must be able to do (:data:`hrcmap.kinds.CAPABILITIES`);
+      a kind that cannot exits 2 naming the capability.
     - `desc`: the progress bar's label.
 
     **Returns:** the run's dataset, reopened.
@@ -56,10 +56,8 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
 
     run_dir = Path(run_dir)
     run = Run.open(run_dir, verify=False)  # refuse what is not a run before the lock file
-    if run.kind not in kinds:
-        raise InputError("RUN_DIR", f"this command supports runs of kind "
-                                    f"{', '.join(kinds)}; {run_dir} is a '{run.kind}' run")
-    clash = [v for v in variables if v in KINDS[run.kind].variables(run.cfg)]
+    run.cfg.model.require(capability, "RUN_DIR")
+    clash = [v for v in variables if v in run.cfg.model.variables(run.cfg)]
     if clash:
         raise InputError("variables", f"{clash[0]} is a variable of the sweep itself")
     with run_lock(run_dir):

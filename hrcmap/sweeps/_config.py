@@ -55,18 +55,16 @@ import numpy as np
 import tomli_w
 
 from .._errors import InputError, suggest, toml_key
-from ..sim._params import ENVIRONMENTS
-from ..sim._scenarios import SCENARIOS
-from ..sim._simulate import INTEGRATORS, step_count
+from ..kinds import get as get_kind
+from ..kinds.coupled import SIM_KEYS  # the shorthand `--set dt=...` means simulate.dt
 
 __all__ = ["SweepConfig", "load_config", "parse_config", "EXAMPLES", "example_text",
            "apply_set", "to_toml", "number_value", "resolve_numbers", "estimate_store_bytes",
            "check_store_size", "STORE_LIMIT_BYTES", "MAX_AXIS_POINTS"]
 
 _TOP = ("model", "sweep", "simulate", "certify")
-_MODEL_META = ("kind", "environment")
-_SIM_KEYS = ("duration", "dt", "scenario", "integrator", "decimate")
 _SWEEP_KEYS = ("start", "stop", "num", "values", "log")
+_MODEL_META = ("kind", "environment")
 #: A store estimated above this many bytes (uncompressed) needs ``--allow-large``.
 STORE_LIMIT_BYTES = 2 * 10**9
 #: At most this many points on one axis: its coordinates (8 B each) are built in memory.
@@ -74,12 +72,6 @@ MAX_AXIS_POINTS = 10**9
 _EXPR_MAX_CHARS = 200
 EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8", "jlassi2014-chatter",
             "jlassi2014-lqr")
-
-
-def _kinds() -> dict[str, Any]:
-    from ._kinds import KINDS  # late: kinds import the simulators
-
-    return KINDS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +84,8 @@ class SweepConfig:
     axes: dict[str, np.ndarray]
     simulate: dict[str, Any] | None
     raw: dict[str, Any]
+    #: The kind (:class:`hrcmap.kinds.Kind`), bound to this config for config-defined kinds.
+    model: Any = dataclasses.field(default=None, compare=False, repr=False)
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -255,10 +249,6 @@ def _table(raw: dict[str, Any], key: str) -> dict[str, Any]:
     return value
 
 
-def _hint(kind: str) -> str:
-    return f"; `hrcmap params --kind {kind}` lists them"
-
-
 def parse_config(raw: dict[str, Any]) -> SweepConfig:
     """Validate a parsed TOML document. Raises :class:`InputError` on the first problem.
 
@@ -283,99 +273,37 @@ def parse_config(raw: dict[str, Any]) -> SweepConfig:
     _check_types(raw, ())
     model = dict(_table(raw, "model"))
     sweep = _table(raw, "sweep")
-    kind = model.pop("kind", "coupled")
-    kinds = _kinds()
-    if not isinstance(kind, str) or kind not in kinds:
-        raise InputError("model.kind", f"unknown kind {kind!r}" + suggest(str(kind), kinds)
-                         + f"; choose one of {', '.join(kinds)}")
-    kspec = kinds[kind]
+    kspec, model = get_kind(model.pop("kind", "coupled")).bind(model)
+    kind = kspec.name
     environment = model.pop("environment", "none")
-    envs = ENVIRONMENTS if kind == "coupled" else ("none",)
+    envs = kspec.environments
     if not isinstance(environment, str) or environment not in envs:
-        if kind != "coupled":
+        if not kspec.can("environment"):
             raise InputError("model.environment", f"kind '{kind}' has no environment (got "
                                                   f"{environment!r}); remove it or give \"none\"")
         raise InputError("model.environment", f"unknown environment {environment!r}"
                          + suggest(str(environment), envs) + f"; choose one of {', '.join(envs)}")
+    params = kspec.parameters()
     fixed = {}
     for name, value in model.items():
-        if name not in kspec.parameters:
-            raise InputError(_f("model", name), "unknown parameter"
-                             + suggest(name, list(kspec.parameters) + list(_MODEL_META))
-                             + _hint(kind))
+        if name not in params:
+            raise kspec.unknown_parameter(name, _f("model", name))
         fixed[name] = number_value(value, _f("model", name))
     if not sweep:
         raise InputError("sweep", "needs at least one swept parameter, e.g. [sweep.K_Rp]")
     axes = {}
     for name, spec in sweep.items():
-        if name not in kspec.parameters:
-            raise InputError(_f("sweep", name), "unknown parameter"
-                             + suggest(name, kspec.parameters) + _hint(kind))
+        if name not in params:
+            raise kspec.unknown_parameter(name, _f("sweep", name))
         if name in fixed:
             raise InputError(_f("sweep", name), "is also fixed in [model]; remove one of them")
         axes[name] = _axis(name, spec)
     kspec.validate(fixed, axes)
-    sim = raw.get("simulate")
-    if sim is not None:
-        sim = (_simulate_table(sim, kind) if kspec.options is None
-               else _module_options(kspec.check_options(sim), kind))
+    sim = kspec.options(raw.get("simulate"))
     if "certify" in raw:
-        _certify_table(raw["certify"], kind, environment, fixed)
+        kspec.check_certify_table(raw["certify"], environment, fixed)
     return SweepConfig(kind=kind, environment=str(environment), fixed=fixed, axes=axes,
-                       simulate=sim, raw=raw)
-
-
-def _certify_table(certify: Any, kind: str, environment: str, fixed: dict) -> None:
-    """Check a sweep config's [certify] families as ``hrcmap certify CONFIG`` will (the
-    same parser; nothing is computed)."""
-    if kind != "coupled":
-        raise InputError("certify", f"certificates exist for the coupled model only; remove "
-                                    f"[certify] for kind '{kind}'")
-    if not isinstance(certify, dict):
-        raise InputError("certify", f"must be a table of [certify.NAME] families, got "
-                                    f"{certify!r}")
-    from ..analysis._lmi_families import parse_config as parse_families
-
-    # [model] numbers as evaluated above ("pi/2" is a number by now).
-    parse_families({"model": {"environment": environment, **fixed}, "certify": certify})
-
-
-def _module_options(sim: dict[str, Any], kind: str) -> dict[str, Any]:
-    """Check a module kind's [simulate] options as fully as its evaluator will (types,
-    choices, step counts), so that a bad option fails before anything is written."""
-    import importlib
-
-    check = getattr(importlib.import_module(f"hrcmap.sim.{kind}"), "check_sweep_options", None)
-    if check is not None:
-        check(sim)
-    return sim
-
-
-def _simulate_table(sim: Any, kind: str) -> dict[str, Any]:
-    if not isinstance(sim, dict):
-        raise InputError("simulate", "must be a table")
-    for key in sim:
-        if key not in _SIM_KEYS:
-            raise InputError(_f("simulate", key), "unknown key" + suggest(key, _SIM_KEYS))
-    out = {"duration": 10.0, "dt": 1e-3, "scenario": "step", "integrator": "auto",
-           "decimate": None}
-    out.update(sim)
-    out["duration"] = _num(out["duration"], "simulate.duration")
-    out["dt"] = _num(out["dt"], "simulate.dt")
-    n = step_count(out["duration"], out["dt"])
-    if kind == "coupled" and (not isinstance(out["scenario"], str)
-                              or out["scenario"] not in SCENARIOS):
-        raise InputError("simulate.scenario", f"unknown scenario '{out['scenario']}'"
-                         + suggest(str(out["scenario"]), SCENARIOS)
-                         + f"; choose one of {', '.join(SCENARIOS)}")
-    if not isinstance(out["integrator"], str) or out["integrator"] not in INTEGRATORS:
-        raise InputError("simulate.integrator", f"unknown integrator '{out['integrator']}'; "
-                         f"choose one of {', '.join(INTEGRATORS)}")
-    dec = out["decimate"]
-    if dec is not None and (isinstance(dec, bool) or not isinstance(dec, int) or dec < 1
-                            or n % dec):
-        raise InputError("simulate.decimate", f"must be a positive divisor of the step count {n}")
-    return out
+                       simulate=sim, raw=raw, model=kspec)
 
 
 def load_config(path: str | Path, sets: list[str] | tuple[str, ...] = ()) -> SweepConfig:
@@ -470,7 +398,7 @@ def apply_set(raw: dict[str, Any], sets) -> dict[str, Any]:
         parts = _set_path(name.strip())
         if len(parts) > 1 or parts[0] not in _TOP:
             if parts[0] not in _TOP:
-                parts = ["model", *parts] if parts[0] not in _SIM_KEYS else ["simulate", *parts]
+                parts = ["model", *parts] if parts[0] not in SIM_KEYS else ["simulate", *parts]
             if parts[0] == "model" and len(parts) == 2 and isinstance(raw.get("sweep"), dict):
                 raw["sweep"].pop(parts[1], None)
         node = raw
@@ -554,7 +482,7 @@ def estimate_store_bytes(cfg: SweepConfig) -> int:
 
     **Returns:** the estimate in bytes (an upper bound before compression).
     """
-    variables = _kinds()[cfg.kind].variables(cfg)
+    variables = cfg.model.variables(cfg)
     per_point = sum(np.dtype(dtype).itemsize for dtype, _unit, _doc in variables.values())
     points = math.prod(int(n) for n in cfg.shape)
     coords = 8 * sum(int(n) for n in cfg.shape)

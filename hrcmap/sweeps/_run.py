@@ -21,7 +21,6 @@ import numpy as np
 
 from .._errors import InputError
 from ._config import SweepConfig, check_store_size, parse_config
-from ._kinds import KINDS
 from ._runs import (
     MANIFEST,
     MARKERS,
@@ -174,7 +173,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
     full = int(np.prod(plan.chunks))
     if n < full:
         swept = {k: np.concatenate([v, np.full(full - n, v[-1])]) for k, v in swept.items()}
-    out = KINDS[cfg.kind].evaluate(swept, cfg)
+    out = cfg.model.evaluate(swept, cfg)
     values = {k: np.asarray(v)[:n].reshape(block) for k, v in out.items()}
     write_chunk(run_dir, cfg.dims, region, values)
     write_marker(run_dir, chunk_id, chunk_record(run_dir, values, chunk_id, plan.grid))
@@ -184,7 +183,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
 def _init_store(out: Path, cfg: SweepConfig, plan: ChunkPlan) -> None:
     from .. import __version__
 
-    variables = KINDS[cfg.kind].variables(cfg)
+    variables = cfg.model.variables(cfg)
     attrs = {"config_toml": cfg.toml, "config_hash": cfg.hash, "hrcmap_version": __version__,
              "kind": cfg.kind, "environment": cfg.environment}
     remove_store(out)
@@ -199,7 +198,7 @@ def _store_intact(out: Path, cfg: SweepConfig, plan: ChunkPlan) -> bool:
         ds = open_store(out)
     except Exception:  # any damage to the metadata: the store is rebuilt
         return False
-    want = KINDS[cfg.kind].variables(cfg)
+    want = cfg.model.variables(cfg)
     return attrs.get("config_hash") == cfg.hash and all(
         v in ds and ds[v].shape == cfg.shape for v in want)
 
@@ -209,7 +208,7 @@ def _rebuild_manifest(out: Path, cfg: SweepConfig) -> dict | None:
     try:
         attrs = read_root_attrs(out)
         ds = open_store(out)
-        chunks = tuple(ds[next(iter(KINDS[cfg.kind].variables(cfg)))].encoding["chunks"])
+        chunks = tuple(ds[next(iter(cfg.model.variables(cfg)))].encoding["chunks"])
     except Exception:
         return None
     if attrs.get("config_hash") != cfg.hash:
@@ -253,7 +252,7 @@ def _prepare(out: Path, cfg: SweepConfig, fresh: bool, chunk_points: int | None)
             manifest.pop("augmenting", None)
         _repair_markers(out, cfg, plan, manifest)
         return manifest, plan
-    target = chunk_points or KINDS[cfg.kind].chunk_points(cfg)
+    target = chunk_points or cfg.model.chunk_points(cfg)
     plan = plan_chunks(cfg.shape, target)
     manifest = {"config_hash": cfg.hash, "kind": cfg.kind, "dims": list(cfg.dims),
                 "shape": list(cfg.shape), "chunks": list(plan.chunks),
@@ -275,8 +274,8 @@ def _repair_markers(out: Path, cfg: SweepConfig, plan: ChunkPlan, manifest: dict
         elif p.suffix == ".done" and not (p.stem.isdigit() and int(p.stem) < plan.count):
             p.unlink()
             _warn(f"removed a stray marker {p.name}")
-    names = list(KINDS[cfg.kind].variables(cfg)) + [
-        v for v in manifest.get("augmented", []) if v not in KINDS[cfg.kind].variables(cfg)]
+    names = list(cfg.model.variables(cfg)) + [
+        v for v in manifest.get("augmented", []) if v not in cfg.model.variables(cfg)]
     bad = verify_chunks(out, names, plan.count, plan.grid)
     for cid in bad:
         (mdir / f"{cid}.done").unlink()
@@ -366,7 +365,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
 def _check_workers(out: Path, cfg: SweepConfig, plan: ChunkPlan, todo, done) -> None:
     """After the Dask tasks return, every chunk they ran must be here and intact."""
     missing = [c for c in todo if c not in done]
-    bad = verify_chunks(out, KINDS[cfg.kind].variables(cfg), plan.count, plan.grid,
+    bad = verify_chunks(out, cfg.model.variables(cfg), plan.count, plan.grid,
                         [c for c in todo if c in done])
     for cid in bad:
         (out / MARKERS / f"{cid}.done").unlink()

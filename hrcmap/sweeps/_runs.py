@@ -316,16 +316,12 @@ class Run:
     @property
     def environment(self) -> str:
         """The environment the run's points were evaluated in (scenario's if none given)."""
-        from ._kinds import effective_environment
-
-        return effective_environment(self.cfg)
+        return self.cfg.model.environment(self.cfg)
 
     @property
     def variables(self) -> list[str]:
         """The stored variables whose every chunk is recorded in the markers."""
-        from ._kinds import KINDS
-
-        base = list(KINDS[self.kind].variables(self.cfg))
+        base = list(self.cfg.model.variables(self.cfg))
         extra = [v for v in self.manifest.get("augmented", []) if v not in base]
         return base + extra
 
@@ -368,9 +364,7 @@ class Run:
 
     def point_values(self, swept: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Every parameter's value at the given points, exactly as the sweep used them."""
-        from ._kinds import point_values
-
-        return point_values(self.cfg, swept)[0]
+        return self.cfg.model.point_values(self.cfg, swept)
 
 
 def read_root_attrs(run_dir: Path) -> dict:

@@ -146,9 +146,7 @@ def load_run(run_dir) -> tuple:
     require_complete(run_dir)
     ds = open_run(run_dir)
     cfg = run_config(ds)
-    if cfg.kind != "coupled":
-        raise InputError("RUN_DIR", f"{run_dir} is a '{cfg.kind}' run; `hrcmap validate` "
-                                    "supports the kind coupled only")
+    cfg.model.require("validation", "RUN_DIR")
     return ds, cfg
 
 
@@ -183,7 +181,7 @@ def run_config(ds):
 def point_params(cfg, point: dict) -> tuple[dict, str]:
     """The model values of a point of a run, merged as the sweep merged them.
 
-    Uses the sweep's own merge, :func:`hrcmap.sweeps._kinds.point_values`: registry
+    Uses the sweep's own merge, :meth:`hrcmap.kinds.Kind.point_values`: registry
     defaults < the scenario's values (e.g. ``fig7_workspace``: x_Hr = 0, v_Hr = -0.02) <
     ``[model]`` < the point; K_nor/theta_mod become K_Rp/K_Rf (Z23 eq. 6). The
     environment is the run's, or the scenario's when the run sets none (as the sweep).
@@ -198,17 +196,13 @@ def point_params(cfg, point: dict) -> tuple[dict, str]:
     :data:`hrcmap.sim._params.MODEL_FIELDS` as a float (scalar `point`) or an array of
     the point's shape, and ``"none"``, ``"spring"`` or ``"wall"``.
     """
-    from ..sweeps._kinds import point_values
-
     if not point:
         raise InputError("points", "no parameter given")
     arrs = {k: np.asarray(v, dtype=float) for k, v in point.items()}
     shape = np.broadcast_shapes(*(a.shape for a in arrs.values()))
     flat = {k: np.broadcast_to(a, shape).ravel() for k, a in arrs.items()}
-    values, scen = point_values(cfg, flat)
-    env = cfg.environment
-    if scen is not None and scen.environment is not None and env == "none":
-        env = scen.environment
+    values = cfg.model.point_values(cfg, flat)
+    env = cfg.model.environment(cfg)
     out = {k: np.asarray(values[k]).reshape(shape) for k in MODEL_FIELDS}
     if shape == ():
         out = {k: float(v) for k, v in out.items()}

@@ -280,7 +280,12 @@ def test_set_paths():
 # -- hrcmap params --kind ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", KINDS)
+def test_params_of_a_config_defined_kind_says_where_they_are():
+    res = CliRunner().invoke(cli, ["params", "--kind", "linear"])
+    assert res.exit_code == 0 and "[model.parameters]" in res.output
+
+
+@pytest.mark.parametrize("kind", [k for k in KINDS if KINDS[k].parameters()])
 def test_params_lists_each_kind_and_the_hint_points_there(kind):
     res = CliRunner().invoke(cli, ["params", "--kind", kind])
     assert res.exit_code == 0, res.output

@@ -97,7 +97,7 @@ def _is_interval(v) -> bool:
 
 def _number(v, field: str) -> float:
     if isinstance(v, str):  # "pi/2": the sweep config's number expressions
-        from ..sweeps._config import number_value
+        from .._numbers import number_value
 
         return number_value(v, field)
     if isinstance(v, bool) or not isinstance(v, (int, float)):

@@ -17,6 +17,8 @@ def command(kind):
 
     k = get(kind, field="--kind")  # checked here: the registry is not imported at start-up
     click.echo(f"# {k.name}: {k.description}")
+    if not k.parameters():
+        click.echo("# its parameters are declared by the config, in [model.parameters]")
     for spec in k.parameters().values():
         lo = "(" if spec.lo_open else "["
         click.echo(f"{spec.name:18s} {spec.default:<10g} {lo}{spec.lo:g}, {spec.hi:g}]  "

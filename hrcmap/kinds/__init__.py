@@ -13,8 +13,10 @@ Public API: :data:`KINDS`, :func:`get`, :func:`register`, :class:`Kind`, :class:
 from __future__ import annotations
 
 from .._errors import InputError, suggest
+from .admittance import Admittance
 from .base import CAPABILITIES, Kind, Output, ParamSpec
 from .coupled import Coupled
+from .linear import Linear
 from .otg import Otg
 from .penducobot import Penducobot
 
@@ -23,6 +25,8 @@ __all__ = ["KINDS", "get", "register", "Kind", "Output", "ParamSpec", "CAPABILIT
 #: The registry: name -> kind.
 KINDS: dict[str, Kind] = {
     "coupled": Coupled(),
+    "admittance": Admittance(),
+    "linear": Linear(),
     "otg": Otg(),
     "penducobot": Penducobot(),
 }

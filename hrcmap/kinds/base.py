@@ -38,6 +38,7 @@ __all__ = ["Kind", "Output", "ParamSpec", "CAPABILITIES", "DTYPES", "check_range
 CAPABILITIES: dict[str, str] = {
     "linear": "give its linear model A(p), b(p) (n-state linear analysis)",
     "certificates": "be certified (hrcmap certify RUN_DIR)",
+    "sampled_certificates": "be certified as a sampled-data loop (hrcmap certify --periods)",
     "simulation": "be simulated ([simulate] table)",
     "exact_integrator": "use the exact (ZOH) integrator",
     "validation": "be validated on the UR5 in MuJoCo (hrcmap validate)",

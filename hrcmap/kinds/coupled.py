@@ -50,8 +50,9 @@ class Coupled(Kind):
 
     name = "coupled"
     description = "Z23 impedance control coupled to a human arm (and an environment)"
-    capabilities = frozenset({"certificates", "simulation", "exact_integrator",
-                              "validation", "stability_report", "environment"})
+    capabilities = frozenset({"certificates", "sampled_certificates", "simulation",
+                              "exact_integrator", "validation", "stability_report",
+                              "environment"})
     environments = ENVIRONMENTS
 
     def parameters(self):
@@ -161,6 +162,14 @@ class Coupled(Kind):
     def params(self, values: dict[str, np.ndarray]) -> CoupledParams:
         """The :class:`CoupledParams` of point values (:meth:`point_values`)."""
         return CoupledParams(**{k: values[k] for k in MODEL_FIELDS})
+
+    def certify(self, values: dict[str, np.ndarray], cfg, periods=None,
+                law: str = "acceleration") -> dict[str, np.ndarray]:
+        """Per-point certificates (:func:`hrcmap.analysis.certify_points`)."""
+        from ..analysis import certify_points
+
+        return certify_points(values, environment=self.environment(cfg), periods=periods,
+                              law=law)
 
     def evaluate(self, swept: dict[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
         from ..analysis._stability import analyze

@@ -107,19 +107,18 @@ def certify_run(run_dir: str | Path, periods=None, law: str = "acceleration",
 
     **Returns:** the run's dataset with the new variables.
     """
-    from ..analysis import certify_points
-
     variables = {
         "certified": ("bool", "", "a float64-verified Lyapunov certificate exists (design 3)"),
         "decay_rate": ("float64", "1/s", "certified decay rate alpha (NaN: not certified)"),
     }
     if periods is not None:
+        Run.open(run_dir, verify=False).cfg.model.require("sampled_certificates", "--periods")
         periods = np.asarray(periods, dtype=float)
         variables["max_stable_period"] = (
             "float64", "s", f"largest candidate sample period with a verified ZOH certificate "
                             f"({law} law; candidates {', '.join(f'{h:g}' for h in periods)})")
 
     def compute(values, run):
-        return certify_points(values, environment=run.environment, periods=periods, law=law)
+        return run.cfg.model.certify(values, run.cfg, periods=periods, law=law)
 
     return augment_run(run_dir, compute, variables, progress=progress, desc="certify")

@@ -39,7 +39,6 @@ space of the target filesystem).
 
 from __future__ import annotations
 
-import ast
 import copy
 import dataclasses
 import hashlib
@@ -55,6 +54,7 @@ import numpy as np
 import tomli_w
 
 from .._errors import InputError, suggest, toml_key
+from .._numbers import number_value
 from ..kinds import get as get_kind
 from ..kinds.coupled import SIM_KEYS  # the shorthand `--set dt=...` means simulate.dt
 
@@ -69,7 +69,6 @@ _MODEL_META = ("kind", "environment")
 STORE_LIMIT_BYTES = 2 * 10**9
 #: At most this many points on one axis: its coordinates (8 B each) are built in memory.
 MAX_AXIS_POINTS = 10**9
-_EXPR_MAX_CHARS = 200
 EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8", "jlassi2014-chatter",
             "jlassi2014-lqr")
 
@@ -113,72 +112,6 @@ class SweepConfig:
 def _f(*parts) -> str:
     """A config key as the user writes it (``sweep.K_Rp.num``, ``certify."mode I"``)."""
     return ".".join(toml_key(p) for p in parts)
-
-
-_BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
-           ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b}
-
-
-def _eval_node(node: ast.AST) -> float:
-    # A whitelist: anything else (names but pi, calls, attributes, **) is refused.
-    if isinstance(node, ast.Expression):
-        return _eval_node(node.body)
-    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.UAdd | ast.USub):
-        v = _eval_node(node.operand)
-        return -v if isinstance(node.op, ast.USub) else v
-    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        return _BINOPS[type(node.op)](_eval_node(node.left), _eval_node(node.right))
-    raise ValueError(type(node).__name__)
-
-
-def number_value(value: Any, field: str) -> float:
-    """A finite number from a config value: a TOML number or a string expression of
-    numbers, ``pi``, ``+ - * /`` and parentheses (``"pi/2"``, ``"-3*pi/4"``).
-
-    The expression is parsed with :mod:`ast` and evaluated over a whitelist of node types;
-    nothing is ever passed to ``eval``.
-
-    **Arguments:**
-
-    - `value`: the value as parsed from TOML.
-    - `field`: the config key, for the error (e.g. ``"sweep.theta_mod.stop"``).
-
-    **Returns:** the value as a float. **Raises:** :class:`InputError` naming `field` for
-    anything else, a malformed expression, a division by zero or a non-finite result.
-    """
-    if isinstance(value, str):
-        text = value.strip()
-        if not text or len(text) > _EXPR_MAX_CHARS:
-            raise InputError(field, f"must be a number or an expression such as \"pi/2\" (at "
-                                    f"most {_EXPR_MAX_CHARS} characters), got {value!r}")
-        try:
-            result = _eval_node(ast.parse(text, mode="eval"))
-        except ZeroDivisionError:
-            raise InputError(field, f"{value!r} divides by zero") from None
-        except (SyntaxError, ValueError, OverflowError, RecursionError, MemoryError):
-            raise InputError(field, f"must be a number or an expression of numbers, pi, "
-                                    f"+ - * / and parentheses (e.g. \"3*pi/4\"), got "
-                                    f"{value!r}") from None
-        if not math.isfinite(result):
-            raise InputError(field, f"{value!r} is not finite")
-        return result
-    return _num(value, field)
-
-
-def _num(value, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(field, f"must be a number, got {value!r}")
-    try:
-        value = float(value)
-    except OverflowError:  # a TOML integer beyond float range
-        raise InputError(field, "is too large for a float64") from None
-    if not math.isfinite(value):
-        raise InputError(field, "must be finite (got a NaN or infinity)")
-    return value
 
 
 def _axis(name: str, spec: Any) -> np.ndarray:

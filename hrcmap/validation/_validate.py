@@ -124,7 +124,7 @@ TOLERANCES = {
 def load_run(run_dir) -> tuple:
     """Open a complete ``coupled`` sweep run: ``(xarray.Dataset, SweepConfig)``.
 
-    Checks the run (:func:`hrcmap.reports._document.require_complete`: manifest present,
+    Checks the run (:meth:`hrcmap.sweeps.Run.open`: manifest present,
     readable and complete, ``sweep.zarr`` present), opens ``RUN_DIR/sweep.zarr``
     (:func:`hrcmap.sweeps.open_run`) and parses the configuration stored with it
     (:func:`run_config`), from which :func:`point_params` computes a point's values.
@@ -140,11 +140,10 @@ def load_run(run_dir) -> tuple:
     run, a stored configuration that does not parse, or a run of another kind than
     ``coupled`` (the only kind the UR5 validation models).
     """
-    from ..reports._document import require_complete
-    from ..sweeps import open_run
+    from ..sweeps import Run
 
-    require_complete(run_dir)
-    ds = open_run(run_dir)
+    run = Run.open(run_dir)  # the run layer's one completeness and checksum check
+    ds = run.dataset()
     cfg = run_config(ds)
     cfg.model.require("validation", "RUN_DIR")
     return ds, cfg

@@ -67,8 +67,8 @@ def test_lqr_plain_text_and_bad_input():
     r = _run(["penducobot", "lqr"])
     assert r.exit_code == 0 and "K[theta]" in r.stdout
     _fails_with_one_line(["penducobot", "lqr", "--frame", "polar"], "frame")
-    _fails_with_one_line(["penducobot", "lqr", "--Q", "1,2,3"], "--Q")
-    _fails_with_one_line(["penducobot", "lqr", "--Q", "1,a,3,4"], "--Q")
+    _fails_with_one_line(["penducobot", "lqr", "--q", "1,2,3"], "--q")
+    _fails_with_one_line(["penducobot", "lqr", "--Q", "1,a,3,4"], "--q")
     _fails_with_one_line(["penducobot", "lqr", "--R", "0"], "R")
     _fails_with_one_line(["penducobot", "lqr", "--g", "-1"], "g")
 
@@ -173,7 +173,7 @@ def test_lqr_json_names_the_gain_the_paper_prints():
 @pytest.mark.filterwarnings("error")  # a warning would be a second line on stderr
 def test_lqr_without_a_stable_closed_loop_exits_2():
     line = _fails_with_one_line(["penducobot", "lqr", "--Q", "1e300,1,1,1"], "eigenvalue")
-    assert line.startswith("error: --Q: ")
+    assert line.startswith("error: --q: ")
     line = _fails_with_one_line(["penducobot", "lqr", "--theta0-deg", "0", "--f-O", "0",
                                  "--f-A", "0"], "not controllable")
     assert line.startswith("error: --theta0-deg: ") and "eigenvalue" in line
@@ -181,7 +181,7 @@ def test_lqr_without_a_stable_closed_loop_exits_2():
     A, B = pb.linearize(0.0, pb.PenducobotParams(f_O=0.0, f_A=0.0))
     ctrb = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(4)])
     assert np.linalg.svd(ctrb, compute_uv=False)[-1] < 1e-9 * np.linalg.norm(ctrb)
-    _fails_with_one_line(["penducobot", "lqr", "--R", "1e-300"], "error: --R: ")
+    _fails_with_one_line(["penducobot", "lqr", "--r", "1e-300"], "error: --r: ")
     with pytest.raises(InputError) as exc:
         pb.lqr((1e300, 1, 1, 1), 1e-9)
     assert exc.value.field == "Q"

@@ -145,7 +145,7 @@ def command():
               help="fall threshold on |F| [N], <= --f-th-up (default: equal, no hysteresis)")
 @click.option("--eps-r", default=0.6, show_default=True, type=float, help="rise duration [s]")
 @click.option("--eps-f", default=0.3, show_default=True, type=float, help="fall duration [s]")
-@click.option("--V0", "V0", default=0.2, show_default=True, type=float, help="cruise speed")
+@click.option("--v0", "--V0", "V0", default=0.2, show_default=True, type=float, help="cruise speed")
 @click.option("--noise", default=0.0, show_default=True, type=float,
               help="add white Gaussian noise of this std per component [N]")
 @click.option("--seed", default=0, show_default=True, type=int, help="noise seed")

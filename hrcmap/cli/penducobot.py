@@ -19,7 +19,7 @@ __all__ = ["command", "parse_floats"]
 
 _OWN = frozenset({"trajectory.csv", "trajectory.png", "summary.json"})
 #: The API's field names -> this command's options.
-_OPTIONS = {"Q": "--Q", "R": "--R", "theta0": "--theta0-deg", "frame": "--frame"}
+_OPTIONS = {"Q": "--q", "R": "--r", "theta0": "--theta0-deg", "frame": "--frame"}
 
 
 def parse_floats(text: str, field: str, n: int | None = None) -> list[float]:
@@ -52,11 +52,13 @@ def command():
 
 
 @command.command("lqr")
-@click.option("--Q", "Q", default="1,1e-11,1e-8,0.1", show_default=True,
+@click.option("--q", "--Q", "Q", default="1,1e-11,1e-8,0.1", show_default=True,
               help="diagonal of Q, four comma-separated weights in the frame's state order "
                    "(default: the paper's weighting 1)")
-@click.option("--R", "R", default=1e-9, show_default=True, type=float, help="torque weight")
-@click.option("--frame", default="stated", show_default=True,
+@click.option("--r", "--R", "R", default=1e-9, show_default=True, type=float,
+              help="torque weight")
+@click.option("--frame", type=click.Choice(["stated", "paper"]), default="stated",
+              show_default=True,
               help="stated: Q on (theta, phi, theta_dot, phi_dot), the paper's text; paper: "
                    "Q on (theta, theta+alpha, theta_dot, theta_dot+alpha_dot), what its "
                    "printed gains imply")
@@ -64,9 +66,9 @@ def command():
               help="gravity [m/s^2] (the paper's figures: 9.8)")
 @click.option("--theta0-deg", default=-45.0, show_default=True, type=float,
               help="arm angle of the design equilibrium (pendulum hanging) [deg]")
-@click.option("--f-O", "f_O", default=0.8, show_default=True, type=float,
+@click.option("--f-o", "--f-O", "f_O", default=0.8, show_default=True, type=float,
               help="viscous friction at O [N m s/rad]")
-@click.option("--f-A", "f_A", default=0.8, show_default=True, type=float,
+@click.option("--f-a", "--f-A", "f_A", default=0.8, show_default=True, type=float,
               help="viscous friction at A [N m s/rad]")
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
@@ -74,7 +76,7 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
     _check_theta0(theta0_deg)
     from ..sim import penducobot as pb
 
-    q = parse_floats(Q, "--Q", 4)
+    q = parse_floats(Q, "--q", 4)
     p = _params(g, f_O, f_A)
     try:
         d = pb.lqr(q, R, frame, p, math.radians(theta0_deg))
@@ -97,12 +99,14 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
 
 
 @command.command("simulate")
-@click.option("--push", default="sine", show_default=True, help="the push (only 'sine')")
-@click.option("--weights", default=1, show_default=True, type=int,
+@click.option("--push", type=click.Choice(["sine"]), default="sine", show_default=True,
+              help="the push")
+@click.option("--weights", default="1", show_default=True, type=click.Choice(["1", "2"]),
               help="the paper's LQR weighting: 1 (balances theta and phi) or 2 (favours theta)")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="directory for trajectory.csv, trajectory.png and summary.json")
-@click.option("--frame", default="stated", show_default=True, help="LQR frame: stated|paper")
+@click.option("--frame", type=click.Choice(["stated", "paper"]), default="stated",
+              show_default=True, help="LQR frame")
 @click.option("--g", "g", default=9.81, show_default=True, type=float, help="gravity [m/s^2]")
 @click.option("--theta0-deg", default=-45.0, show_default=True, type=float,
               help="start and design angle of the arm [deg]")
@@ -112,13 +116,14 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
               help="sine push amplitude [N]")
 @click.option("--period", default=10.0, show_default=True, type=float,
               help="sine push period [s]")
-@click.option("--V0", "V0", default=0.2, show_default=True, type=float,
+@click.option("--v0", "--V0", "V0", default=0.2, show_default=True, type=float,
               help="OTG cruise speed of the joint [rad/s]")
 @click.option("--push-torque", is_flag=True,
               help="also apply the hand's torque L*F_h to the arm")
 def simulate_cmd(push, weights, out, frame, g, theta0_deg, duration, dt, amplitude, period,
                  V0, push_torque):
     """Closed loop (OTG + feed-forward + LQR) under a sine push, nonlinear and linear."""
+    weights = int(weights)
     from .otg import check_out_dir, make_out_dir
 
     check_out_dir(out, _OWN, "penducobot simulate")

@@ -21,7 +21,8 @@ __all__ = ["command"]
               help="override a config value, e.g. K_Hd=40 or sweep.K_Rp.num=11")
 @click.option("--resume", is_flag=True, help="finish an interrupted run (same config)")
 @click.option("--chunk-points", type=int, default=None, help="points per chunk (memory)")
-@click.option("--executor", default="local", show_default=True, help="local or dask")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
+              show_default=True, help="local or dask")
 @click.option("--scheduler", default=None, help="Dask scheduler address (executor dask)")
 @click.option("--allow-large", is_flag=True,
               help="start even if the estimated store is above 2 GB or the free space")

@@ -29,7 +29,8 @@ __all__ = ["command"]
 @click.argument("run_dir", required=False, type=click.Path(file_okay=False))
 @click.option("--points", default="auto", show_default=True,
               help="'auto' or 'NAME=V,NAME=V;NAME=V,...' (every swept parameter, in range).")
-@click.option("--controller", default="osc", show_default=True,
+@click.option("--controller", type=click.Choice(["osc", "velocity"]), default="osc",
+              show_default=True,
               help="osc (computed torque, design eq. 2) or velocity (speed control, 1.6).")
 @click.option("--rate", default=None,
               help="control rate in Hz (500, 1000); default 1000, 500 for --example.")

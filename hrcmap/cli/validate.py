@@ -2,8 +2,14 @@
 
     hrcmap validate RUN_DIR [--points auto|K_Rp=..,K_Rf=..;...] [--controller osc|velocity]
                     [--rate 500|1000] [--mass-scale S] [--noise N] [--bias N]
-                    [--grip-damping B] [--no-render] --out DIR
-    hrcmap validate --example ur5-assembly [--rate 500|1000] --out DIR
+                    [--grip-damping B] [--robot ur5-description|ur5-light] [--no-render]
+                    --out DIR
+    hrcmap validate --example ur5-assembly [--rate 500|1000] [--robot ...] --out DIR
+
+``--robot`` picks the MuJoCo UR5: ``ur5-description`` (the ROS-Industrial URDF of
+``example-robot-data``, the ``ur5`` extra; the default where it is installed) or
+``ur5-light`` (hrcmap's DH model, always available). Asking for the description without
+the extra is one line naming it (exit 2).
 
 RUN_DIR must be a complete sweep run of kind ``coupled`` (other kinds are refused with
 one line). The points' values are the sweep's (scenario and ``[model]`` included). Bad
@@ -41,18 +47,24 @@ __all__ = ["command"]
               help="force-sensor bias after the tare (N, every axis).")
 @click.option("--grip-damping", default=0.0, show_default=True, type=float,
               help="damping b_HR of the hand's grip (N s/m).")
+@click.option("--robot", default=None, type=click.Choice(["ur5-description", "ur5-light"]),
+              help="the MuJoCo UR5: ur5-description (the community URDF, extra 'ur5'; the "
+                   "default where installed) or ur5-light (hrcmap's DH model).")
 @click.option("--example", default=None, help="run a named example instead: ur5-assembly.")
 @click.option("--no-render", is_flag=True, help="skip the rendered frame.")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="output directory.")
-def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_damping, example,
-            no_render, out_dir):
+def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_damping, robot,
+            example, no_render, out_dir):
     """Validate sweep points (or run an example) on a simulated UR5 in MuJoCo."""
     try:
         import mujoco  # noqa: F401
     except ImportError:  # pragma: no cover - depends on the environment
         raise InputError("validate", "needs MuJoCo: pip install 'hrcmap[mujoco]'") from None
     from ..validation._controllers import check_controller, check_rate
+    from ..validation._ur5_description import check_robot, default_robot
+
+    robot = check_robot(robot if robot is not None else default_robot())
 
     check_controller(controller)
     rate = check_rate(rate if rate is not None else (500 if example else 1000))
@@ -70,7 +82,8 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
                                         f"{', '.join(EXAMPLES)}")
         if run_dir is not None:
             raise InputError("RUN_DIR", "give either RUN_DIR or --example, not both")
-        res = run_assembly(out_dir, rate=rate, progress=lambda s: click.echo(s, err=True))
+        res = run_assembly(out_dir, rate=rate, progress=lambda s: click.echo(s, err=True),
+                           robot=robot)
         for r in res:
             click.echo(f"{r['task']}: completed={r['completed']} time={r['time_s']:.2f} s "
                        f"peak force={r['peak_force_N']:.1f} N")
@@ -85,11 +98,12 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
     with run_lock(Path(run_dir), exclusive=False, create=False):  # no writer meanwhile
         recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
                             mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
-                            render=not no_render, progress=lambda s: click.echo(s, err=True))
+                            render=not no_render, progress=lambda s: click.echo(s, err=True),
+                            robot=robot)
     for r in recs:
         red, mj = r["reduced"], r["mujoco"]
         click.echo(json.dumps({"label": r["label"], "point": r["point"],
                                "reduced_stable": red["stable"], "mujoco_stable": mj["stable"],
                                "agree": r["agree"]}))
-    click.echo(f"{sum(r['agree'] for r in recs)}/{len(recs)} points agree; "
+    click.echo(f"{sum(r['agree'] for r in recs)}/{len(recs)} points agree on {robot}; "
                f"wrote {out_dir}/validation.json")

@@ -104,7 +104,7 @@ class _Logger:
 
 
 def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: float = 60.0,
-                   est_error=(3e-4, -2e-4), frame_path=None) -> dict:
+                   est_error=(3e-4, -2e-4), frame_path=None, robot: str = "ur5-light") -> dict:
     """Pick up, drag, transport and insert the 2 kg beam (module docstring).
 
     The support-beam experiment of design.md section 1.6 (Z23 section 5) under the
@@ -121,6 +121,7 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
       about the UR5's absolute accuracy.
     - `frame_path`: PNG path for one rendered frame of the final state
       (:func:`._validate.render_frame`, reported under ``"render"``); None renders nothing.
+    - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"`` (:mod:`._ur5_description`).
 
     **Returns:** ``{"task", "completed", "time_s", "peak_force_N", "clearance_mm",
     "estimate_error_mm", "beam_offset_in_hole_mm", "phases", "peak_force_by_phase_N",
@@ -152,7 +153,7 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
           'solref="0.004 1" solimp="0.99 0.999 0.001"/>')
     rig = Ur5Rig("velocity", rate=rate, mjcf=dict(
         tool_mass=0.0, tool_geom=pad, worldbody_extra=table_geom + hole + beam,
-        equality_extra=eq))
+        equality_extra=eq), robot=robot)
     m, d, c = rig.m, rig.d, rig.ctrl
     for a in rig.ids.servos:                  # a softer servo for the payload (README)
         m.actuator_gainprm[a, 0] *= SERVO_SCALE
@@ -303,7 +304,7 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
 
 
 def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
-              c_fit: float = 200.0, t_max: float = 20.0) -> dict:
+              c_fit: float = 200.0, t_max: float = 20.0, robot: str = "ur5-light") -> dict:
     """Interference-fit pin pushed in Mode IV to `F_req`, then Mode I (module docstring).
 
     The pin experiment of design.md section 1.6 (Z23 section 5): the force-requirement
@@ -317,6 +318,7 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
     - `c_fit`: viscous coefficient of the fit on the insertion speed (N s/m).
     - `t_max`: simulated time (s) after which the run stops, whether or not `F_req` was
       reached.
+    - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``.
 
     **Returns:** ``{"task", "completed", "time_s", "time_to_force_s", "peak_force_N",
     "hold_force_N", "depth_mm", "hold_drift_mm", "phases", "rate", "real_time_factor"}``;
@@ -331,7 +333,7 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
              f'{entry - 0.02:.17g}" size="0.03 0.03 0.02" contype="0" conaffinity="0" '
              f'rgba="0.5 0.5 0.55 1"/>')
     rig = Ur5Rig("velocity", rate=rate, mjcf=dict(tool_mass=0.0, tool_geom=pin,
-                                                  worldbody_extra=block))
+                                                  worldbody_extra=block), robot=robot)
     c = rig.ctrl
     c.set_axis(2, K_Rp=0.1, K_Rf=-5e-4, x_r=-0.05)
     st = {"phase": "press", "t0": 0.0, "hold": [], "z_hold": [], "t_req": math.nan}
@@ -378,7 +380,7 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
 
 
 def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
-                 progress=None) -> list:
+                 progress=None, robot: str = "ur5-light") -> list:
     """``hrcmap validate --example ur5-assembly``: both experiments; writes
     ``OUT/assembly.json`` (strict JSON, NaN as null), ``OUT/assembly_frame.png`` and, only
     when MuJoCo warned, ``OUT/MUJOCO_LOG.TXT``; each through a temporary file renamed over
@@ -392,6 +394,7 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
     - `rate`: control rate (Hz) of both experiments, a divisor of 2000.
     - `clearance`: radial clearance of the beam's hole (m), :func:`beam_insertion`.
     - `progress`: callable taking one message string per experiment, or None (silent).
+    - `robot`: the robot of both experiments (each result records it under ``"robot"``).
 
     **Returns:** the two results, ``[beam_insertion(...), pin_press(...)]`` (the pin with
     its defaults besides `rate`).
@@ -406,11 +409,12 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
     with capture_mujoco_warnings() as warnings:
         if progress:
             progress(f"beam insertion (clearance {clearance * 1e3:g} mm) ...")
-        beam = beam_insertion(clearance, rate=rate, frame_path=out / "assembly_frame.png")
+        beam = beam_insertion(clearance, rate=rate, frame_path=out / "assembly_frame.png",
+                              robot=robot)
         if progress:
             progress("interference-fit pin ...")
-        pin = pin_press(rate=rate)
-    res = [beam, pin]
+        pin = pin_press(rate=rate, robot=robot)
+    res = [{**r, "robot": robot} for r in (beam, pin)]
     write_mujoco_log(out, warnings)
     write_text_atomic(out / "assembly.json", _dumps(res))
     return res

@@ -60,7 +60,8 @@ import numpy as np
 from .._errors import InputError
 from ..sim._velocity_law import velocity_command, velocity_law_matrices
 from ._hand import ForceSensor, apply_tool_force
-from ._ur5 import HOME_Q, TIMESTEP, build_ur5, set_servo_gains, ur5_mjcf
+from ._ur5 import HOME_Q, TIMESTEP, set_servo_gains
+from ._ur5_description import build_robot, check_robot, robot_xml
 
 __all__ = [
     "axis_gains",
@@ -124,15 +125,17 @@ def orientation_error(R, R_des) -> np.ndarray:
 
 class ArmModel:
     """The controller's own model of the arm: the UR5 with every link mass and inertia
-    times `mass_scale` and a massless tool (the tool is beyond the sensor).
+    times `mass_scale` and a massless tool (the tool is beyond the sensor). `robot`:
+    ``"ur5-light"`` (default) or ``"ur5-description"`` (:mod:`._ur5_description`).
 
     :meth:`update` evaluates, at the measured joint state, the tcp pose and velocity,
     the 6x6 Jacobians of ``tcp`` and ``ft``, J' q', the inertia matrix and the bias forces.
     """
 
-    def __init__(self, mass_scale: float = 1.0, tool_length: float = 0.1):
-        self.m, self.d, self.ids = build_ur5(mass_scale=mass_scale, tool_mass=0.0,
-                                             tool_length=tool_length)
+    def __init__(self, mass_scale: float = 1.0, tool_length: float = 0.1,
+                 robot: str = "ur5-light"):
+        self.m, self.d, self.ids = build_robot(robot, mass_scale=mass_scale, tool_mass=0.0,
+                                               tool_length=tool_length)
         nv = self.m.nv
         self.M = np.zeros((nv, nv))
         self._jp, self._jr = np.zeros((3, nv)), np.zeros((3, nv))
@@ -157,7 +160,8 @@ class ArmModel:
             mujoco.mj_jacDot(m, d, self._dp, self._dr, d.site_xpos[ids.tcp_site],
                              ids.tool_body)
             self.Jdot_qd = np.concatenate([self._dp @ qd, self._dr @ qd])
-            self.bias = d.qfrc_bias.copy()
+            # Known joint damping (the description's) is compensated with the bias forces.
+            self.bias = d.qfrc_bias - d.qfrc_passive
         self.x = d.site_xpos[ids.tcp_site].copy()
         self.R = d.site_xmat[ids.tcp_site].reshape(3, 3).copy()
         twist = self.J @ qd
@@ -168,13 +172,13 @@ class _Cartesian:
     """Shared state: per-axis gains and references, home pose, the arm model."""
 
     def __init__(self, x0, R0, *, mass_scale: float = 1.0, rate: int = 1000,
-                 tool_length: float = 0.1, tool_mass: float = 0.0):
+                 tool_length: float = 0.1, tool_mass: float = 0.0, robot: str = "ur5-light"):
         self.rate = check_rate(rate)
         self.tool_mass = float(tool_mass)
         self.a_prev = np.zeros(3)
         self.f_used = np.zeros(3)
         self.dt = 1.0 / self.rate
-        self.arm = ArmModel(mass_scale, tool_length)
+        self.arm = ArmModel(mass_scale, tool_length, robot)
         self.x0 = np.asarray(x0, dtype=float).copy()
         self.R0 = np.asarray(R0, dtype=float).copy()
         self.K_Rp = np.full(3, HOLD_KP)
@@ -293,27 +297,30 @@ class Ur5Rig:
     - `q0`: initial joint angles (default :data:`._ur5.HOME_Q`).
     - `mjcf`: keyword arguments of :func:`._ur5.ur5_mjcf` for the physics model
       (environment, payload, grasp), e.g. ``tool_mass``.
+    - `robot`: ``"ur5-light"`` (default, :mod:`._ur5`) or ``"ur5-description"`` (the
+      community URDF, :mod:`._ur5_description`); plant and controller model alike.
     """
 
     def __init__(self, controller: str = "osc", *, rate: int = 1000, mass_scale: float = 1.0,
                  noise_std: float = 0.0, bias=0.0, seed: int = 0, q0=HOME_Q,
-                 mjcf: dict | None = None):
+                 mjcf: dict | None = None, robot: str = "ur5-light"):
         check_controller(controller)
+        self.robot = check_robot(robot)
         self.rate = check_rate(rate)
         if not np.isfinite(mass_scale) or mass_scale <= 0:
             raise InputError("mass_scale", f"must be a positive number, got {mass_scale}")
         mjcf = dict(mjcf or {})
         tool_length = mjcf.get("tool_length", 0.1)
         grav = mass_scale if controller == "velocity" else 0.0
-        self.m, self.d, self.ids = build_ur5(q0=q0, gravcomp=grav, **mjcf)
-        self.xml = ur5_mjcf(gravcomp=grav, **mjcf)
+        self.m, self.d, self.ids = build_robot(robot, q0, gravcomp=grav, **mjcf)
+        self.xml = robot_xml(robot, gravcomp=grav, **mjcf)
         set_servo_gains(self.m, self.ids, controller == "velocity")
         self.sensor = ForceSensor(self.ids, noise_std=noise_std, bias=bias, seed=seed)
         x0 = self.d.site_xpos[self.ids.tcp_site].copy()
         R0 = self.d.site_xmat[self.ids.tcp_site].reshape(3, 3).copy()
         cls = OSCController if controller == "osc" else VelocityController
         self.ctrl = cls(x0, R0, mass_scale=mass_scale, rate=self.rate, tool_length=tool_length,
-                        tool_mass=mjcf.get("tool_mass", 0.05) * mass_scale)
+                        tool_mass=mjcf.get("tool_mass", 0.05) * mass_scale, robot=robot)
         self.controller = controller
         self.n_sub = round(1.0 / (TIMESTEP * self.rate))
         self.t = 0.0

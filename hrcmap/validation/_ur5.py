@@ -50,6 +50,8 @@ __all__ = [
     "build_ur5",
     "Ur5Ids",
     "set_servo_gains",
+    "scene_mjcf",
+    "tool_body_mjcf",
 ]
 
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
@@ -148,17 +150,58 @@ def ur5_mjcf(*, mass_scale: float = 1.0, tool_mass: float = 0.05, tool_length: f
         # The next body (or the tool) sits at DH frame i: translate (a, 0, d), rotate Rx(al).
         bodies_open.append(f'<frame pos="{_f((a, 0.0, d))}" quat="{_f(quat)}">')
         bodies_close.append("</frame></body>")
+    chain = "".join(bodies_open) + tool_body_mjcf(tool_mass, tool_length, tool_geom, tool_extra)
+    chain += "".join(reversed(bodies_close))
+    return scene_mjcf(chain, worldbody_extra=worldbody_extra, equality_extra=equality_extra,
+                      timestep=timestep, option_extra=option_extra)
+
+
+def tool_body_mjcf(tool_mass: float = 0.05, tool_length: float = 0.1,
+                   tool_geom: str | None = None, tool_extra: str = "") -> str:
+    """MJCF of the body ``tool`` welded to the flange (module docstring, "Tool").
+
+    Shared by both robots (:mod:`._ur5_description` attaches it at ``tool0``).
+
+    **Arguments:**
+
+    - `tool_mass`: mass beyond the force sensor (kg); 0 gives no inertial (massless).
+    - `tool_length`: distance flange -> ``tcp`` along the flange z axis (m).
+    - `tool_geom`: MJCF of the tool's geom(s); default a capsule handle that does not
+      collide.
+    - `tool_extra`: more MJCF inside the tool body.
+
+    **Returns:** the ``<body name="tool">`` element as text.
+    """
     if tool_geom is None:
         tool_geom = (f'<geom name="handle" type="capsule" fromto="0 0 0.01 0 0 {tool_length}" '
                      f'size="0.02" contype="0" conaffinity="0" rgba="0.9 0.5 0.1 1"/>')
     tool_inertial = (f'<inertial pos="0 0 {tool_length / 2}" mass="{tool_mass:.17g}" '
                      f'diaginertia="{_f(np.array([1.0, 1.0, 0.2]) * 1e-4 * tool_mass / 0.05)}"/>'
                      if tool_mass > 0 else "")
-    tool = (f'<body name="tool">{tool_inertial}'
+    return (f'<body name="tool">{tool_inertial}'
             f'<site name="ft" pos="0 0 0" size="0.01"/>'
             f'<site name="tcp" pos="0 0 {tool_length}" size="0.01" rgba="1 0 0 1"/>'
             f'{tool_geom}{tool_extra}</body>')
-    chain = "".join(bodies_open) + tool + "".join(reversed(bodies_close))
+
+
+def scene_mjcf(chain: str, *, worldbody_extra: str = "", equality_extra: str = "",
+               timestep: float = TIMESTEP, option_extra: str = "") -> str:
+    """The MJCF document around a robot: options, floor, actuators and the flange sensor.
+
+    Both robots share it (module docstring, "Actuators", "Tool", "Simulation"): a torque
+    motor ``m1..m6`` and a velocity servo ``v1..v6`` per joint ``j1..j6``, the
+    ``ft_force``/``ft_torque`` sensors at site ``ft``.
+
+    **Arguments:**
+
+    - `chain`: MJCF placed in the world body: the robot's bodies, or a ``<frame>`` the
+      robot is attached to (:mod:`._ur5_description`).
+    - `worldbody_extra`, `equality_extra`: environment MJCF and an ``<equality>`` block.
+    - `timestep`: physics timestep (s).
+    - `option_extra`: MJCF inside ``<option>``.
+
+    **Returns:** the MJCF string.
+    """
     motors = "".join(f'<motor name="m{i + 1}" joint="j{i + 1}" gear="1"/>' for i in range(6))
     servos = "".join(f'<velocity name="v{i + 1}" joint="j{i + 1}" kv="{SERVO_KV[i]}"/>'
                      for i in range(6))

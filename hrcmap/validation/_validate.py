@@ -86,6 +86,7 @@ from ..sim._coupled import check_environment, environment_force
 from ..sim._params import MODEL_FIELDS, POLAR, CoupledParams, resolve_gains, validate_values
 from ._controllers import Ur5Rig, check_controller, check_rate, velocity_law_matrices
 from ._hand import SimHand
+from ._ur5_description import check_robot
 
 __all__ = [
     "AXIS",
@@ -481,7 +482,7 @@ def simulate_reduced(p: CoupledParams, t, x_R0=0.0, x_H0=0.0, environment="none"
 def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
                     environment="none", controller="osc", rate=1000, mass_scale=1.0,
                     noise_std=0.0, bias=0.0, b_HR=0.0, d_vel=0.0, seed=0, attached=True,
-                    bound=BOUND, tool_mass=0.0) -> dict:
+                    bound=BOUND, tool_mass=0.0, robot="ur5-light") -> dict:
     """Run the point on the UR5 in MuJoCo along world x (module docstring).
 
     The robot's coordinate is x_R = x_R0 + (tcp - home) . e_x, its reference x_Rr + v_Rr t
@@ -516,6 +517,8 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     - `bound`: distance of the tool from its start (m) at which the run counts as
       diverged and stops; default :data:`BOUND`.
     - `tool_mass`: mass of the handle beyond the sensor (kg); default 0.
+    - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``
+      (:mod:`._ur5_description`).
 
     **Returns:** ``{"t", "x_R", "v_R", "x_H", "F", "f_meas", "tau_max_frac", "diverged",
     "real_time_factor", "mujoco_warnings", "rig"}``; ``F`` is the force applied by the
@@ -524,7 +527,7 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     run (:func:`capture_mujoco_warnings`: none goes to ``MUJOCO_LOG.TXT``).
     """
     rig = Ur5Rig(controller, rate=rate, mass_scale=mass_scale, noise_std=noise_std,
-                 bias=bias, seed=seed, mjcf={"tool_mass": tool_mass})
+                 bias=bias, seed=seed, mjcf={"tool_mass": tool_mass}, robot=robot)
     g = {k: float(np.asarray(v)) for k, v in p.as_dict().items()}
     ctrl = rig.ctrl
     ctrl.set_axis(AXIS, K_Rp=g["K_Rp"], K_Rf=g["K_Rf"],
@@ -649,7 +652,7 @@ def _agree(red: dict, mj: dict) -> bool:
 
 def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", rate=1000,
                    mass_scale=1.0, noise_std=0.0, bias=0.0, b_HR=0.0, d_vel=0.0,
-                   duration=None, label="point", keep_runs=False) -> dict:
+                   duration=None, label="point", keep_runs=False, robot="ur5-light") -> dict:
     """Run one point on MuJoCo and on the reduced model; the ``validation.json`` record.
 
     The comparison of design.md section 4: the verdict and the equilibrium force of the
@@ -665,8 +668,9 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     - `label`: the record's ``"label"`` (:func:`pick_points` names such as
       ``"deep stable"``); default ``"point"``.
     - `keep_runs`: also return both trajectories under ``"_runs"`` (not JSON).
+    - `robot`: the MuJoCo robot, ``"ur5-light"`` (default) or ``"ur5-description"``.
 
-    **Returns:** ``{"label", "params", "environment", "controller", "rate",
+    **Returns:** ``{"label", "robot", "params", "environment", "controller", "rate",
     "mass_scale", "reduced", "mujoco", "agree"}``.
     """
     check_controller(controller)
@@ -676,7 +680,7 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     T = _duration(res) if duration is None else float(duration)
     mj = simulate_mujoco(p, T, x_R0=x_R0, x_H0=x_H0, environment=env, controller=controller,
                          rate=rate, mass_scale=mass_scale, noise_std=noise_std, bias=bias,
-                         b_HR=b_HR, d_vel=d_vel)
+                         b_HR=b_HR, d_vel=d_vel, robot=robot)
     red_run = simulate_reduced(p, mj["t"], x_R0, x_H0, env)
     if mj["diverged"]:
         dev = np.abs(red_run["x_R"] - x_R0)
@@ -696,7 +700,7 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
                 diverged=bool(mj["diverged"]), max_torque_fraction=mj["tau_max_frac"],
                 real_time_factor=mj["real_time_factor"],
                 mujoco_warnings=len(mj["mujoco_warnings"]))
-    rec = {"label": label,
+    rec = {"label": label, "robot": robot,
            "params": {k: float(np.asarray(v)) for k, v in p.as_dict().items()},
            "environment": env, "controller": controller, "rate": rate,
            "mass_scale": float(mass_scale), "b_HR": float(b_HR),
@@ -872,7 +876,7 @@ def write_mujoco_log(out: Path, messages) -> Path | None:
 
 def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000,
                  mass_scale=1.0, noise_std=0.0, bias=0.0, b_HR=0.0, render=True,
-                 progress=None) -> list:
+                 progress=None, robot="ur5-light") -> list:
     """``hrcmap validate``: validate points of a sweep run and write the outputs.
 
     Writes ``OUT/validation.json`` (one record per point, :func:`validate_point`; strict
@@ -901,11 +905,14 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     - `render`: also render ``frame.png`` of the first point's final state
       (:func:`render_frame`); False skips it.
     - `progress`: callable taking one message string per point, or None (silent).
+    - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``; recorded as ``robot`` in
+      every record and in the summary.
 
     **Returns:** the list of records (JSON-safe: no trajectories), as written.
     """
     check_controller(controller)
     rate = check_rate(rate)
+    check_robot(robot)
     ds, cfg = load_run(run_dir)
     if points == "auto":
         chosen = pick_points(ds, cfg)
@@ -931,7 +938,8 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
                 progress(f"point {i + 1}/{len(runs)} ({label}): {pt}")
             rec = validate_point(vals, {"environment": env}, controller=controller,
                                  rate=rate, mass_scale=mass_scale, noise_std=noise_std,
-                                 bias=bias, b_HR=b_HR, label=label, keep_runs=True)
+                                 bias=bias, b_HR=b_HR, label=label, keep_runs=True,
+                                 robot=robot)
             rec["point"] = pt
             rec["plot"] = f"point_{i}.png"
             _plot(rec, out / rec["plot"])
@@ -939,7 +947,7 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
                 first_rig = rec["_runs"]["mujoco"]["rig"]
             records.append(_json_safe(rec))
         write_text_atomic(out / "validation.json", _dumps(records))
-        summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x",
+        summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x", "robot": robot,
                    "controller": controller, "rate": rate, "mass_scale": mass_scale,
                    "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
         if controller == "velocity":

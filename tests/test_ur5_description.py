@@ -20,7 +20,7 @@ from click.testing import CliRunner
 from hrcmap._errors import InputError
 from hrcmap.analysis._stability import analyze
 from hrcmap.sim._params import CoupledParams
-from hrcmap.validation import HOME_Q, Ur5Rig, dh_fk, validate_point
+from hrcmap.validation import HOME_Q, Ur5Rig, beam_insertion, dh_fk, validate_point
 from hrcmap.validation._hand import apply_tool_force
 from hrcmap.validation._ur5_description import (
     ARMATURE,
@@ -208,10 +208,11 @@ def test_missing_extra_is_one_line_and_light_keeps_working(monkeypatch, tmp_path
 
 def test_cli_records_the_robot(monkeypatch, tmp_path):
     """`hrcmap validate RUN --points ...` defaults to the description and records it."""
+    from test_validation import _fake_sweep
+
     from hrcmap.cli import _Group
     from hrcmap.cli import validate as mod
     from hrcmap.validation import run_config
-    from tests.test_validation import _fake_sweep
 
     ds = _fake_sweep()
     run = tmp_path / "run"
@@ -228,3 +229,36 @@ def test_cli_records_the_robot(monkeypatch, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert recs[0]["robot"] == summary["robot"] == "ur5-description"
     assert recs[0]["agree"]
+
+
+def test_beam_insertion_at_the_papers_clearance_on_the_description():
+    """The paper's 0.08 mm clearance, with the 2 mm chamfer, on the community robot,
+    within 60 s of simulated time: the beam's bottom ends 20 mm deep inside the gap (its
+    offset from the axis within clearance + penetration), the walls barely give way."""
+    from hrcmap.validation._assembly import CHAMFER, CLEARANCE
+
+    assert CLEARANCE == 8e-5 and CHAMFER == 2e-3
+    r = beam_insertion(CLEARANCE, rate=500, t_max=60.0, robot="ur5-description")
+    assert r["completed"] and r["time_s"] <= 60.0, r
+    assert [p[1] for p in r["phases"]][-2:] == ["insert", "done"]
+    assert r["max_penetration_mm"] < 0.1 * CLEARANCE * 1e3   # a fit, not a squeeze
+    off = np.abs(r["beam_offset_in_hole_mm"])
+    assert off.max() <= CLEARANCE * 1e3 + r["max_penetration_mm"] + 1e-6
+    assert r["peak_force_by_phase_N"]["insert"] < 10.0
+    assert r["robot"] == "ur5-description"
+
+
+def test_report_names_the_robot_of_each_validated_point():
+    from types import SimpleNamespace
+
+    from hrcmap.reports._document import _validation_sections
+
+    recs = [{"label": "deep stable", "robot": "ur5-description", "point": {"K_Rp": 1.0},
+             "reduced": {"stable": True}, "mujoco": {"stable": True}, "agree": True},
+            {"label": "deep stable", "point": {"K_Rp": 1.0}, "reduced": {"stable": True},
+             "mujoco": {"stable": True}, "agree": True}]          # written before issue 14
+    (sec,) = _validation_sections(SimpleNamespace(validation=recs))
+    table = sec.tables[0]
+    col = table.columns.index("robot")
+    assert [row[col] for row in table.rows] == ["ur5-description", "ur5-light"]
+    assert "(ur5-description, ur5-light)" in sec.paragraphs[0][1]

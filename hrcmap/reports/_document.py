@@ -528,17 +528,19 @@ def _validation_sections(ctx: RunContext) -> list[Section]:
         red, mj = r.get("reduced", {}) or {}, r.get("mujoco", {}) or {}
         pt = r.get("point") or {}
         where = ", ".join(f"{k}={_num(v, 3)}" for k, v in pt.items()) if pt else ""
-        rows.append([str(r.get("label", "")), where, _num(red.get("stable")),
+        rows.append([str(r.get("label", "")), str(r.get("robot", "ur5-light")), where,
+                     _num(red.get("stable")),
                      _num(mj.get("stable")), _num(red.get("force_eq")),
                      _num(mj.get("force_eq")), _num(red.get("growth_rate")),
                      _num(mj.get("growth_rate")), _num(r.get("agree"))])
     n_ok = sum(bool(r.get("agree")) for r in ctx.validation)
+    robots = ", ".join(sorted({str(r.get("robot", "ur5-light")) for r in ctx.validation}))
     return [Section("Validation in MuJoCo", [
-        ("", f"Chosen points re-run on a UR5 model in MuJoCo with its full rigid-body "
+        ("", f"Chosen points re-run on a UR5 model ({robots}) in MuJoCo with its full rigid-body "
              f"dynamics and a simulated hand (design.md 4); {n_ok} of {len(ctx.validation)} "
              f"agree with the reduced model (same verdict, and the equilibrium force or "
              f"growth rate within the validation tolerances).")],
-        tables=[Table("validation.json", ["point", "where", "stable (red.)",
+        tables=[Table("validation.json", ["point", "robot", "where", "stable (red.)",
                                           "stable (MuJoCo)", "F_eq red. (N)",
                                           "F_eq MuJoCo (N)", "growth red. (1/s)",
                                           "growth MuJoCo (1/s)", "agree"], rows)])]

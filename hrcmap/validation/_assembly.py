@@ -13,8 +13,13 @@ sensor still measures it and eq. 34 removes it from the force feedback.
 
 **(1) Beam insertion** (:func:`beam_insertion`): a 2 kg square beam (40 x 40 x 300 mm)
 stands on a table below the tool; a square hole of radial clearance ``clearance``
-(four boxes, :func:`._environment.peg_hole_mjcf`, 30 mm deep) stands 0.12 m away in x and
-y. Phases:
+(default :data:`CLEARANCE`, the paper's 0.08 mm; four boxes,
+:func:`._environment.peg_hole_mjcf`, 30 mm deep) with a 45 degree chamfer of width
+``chamfer`` (default :data:`CHAMFER`, 2 mm) on its top edge stands 0.12 m away in x and
+y. The chamfer is what real assembly uses when the position error exceeds the gap: the
+error here (estimate 0.36 mm plus the servo's) is several times the 0.08 mm clearance, so
+the beam lands on the bevel, whose reaction the x-y compliance turns into a motion
+towards the centre. Phases:
 
 1. ``dock`` - Mode IV in z (K_Rp = 0.2 1/s, K_Rf = -2e-4 m/(N s), reference 5 cm below):
    the human pulls up lightly (3 N) and the robot moves against the force onto the
@@ -68,15 +73,18 @@ from ._controllers import Ur5Rig
 from ._environment import TOOL_CLASS, _contact_attrs, box_mjcf, peg_hole_mjcf
 from ._ur5 import HOME_Q, dh_fk
 
-__all__ = ["EXAMPLES", "beam_insertion", "pin_press", "run_assembly", "CLEARANCE"]
+__all__ = ["EXAMPLES", "beam_insertion", "pin_press", "run_assembly", "CLEARANCE", "CHAMFER"]
 
 EXAMPLES = ("ur5-assembly",)
-#: Smallest radial clearance (m) with which the beam insertion completes, with the contact
-#: parameters of :mod:`._environment`: 0.5 mm completes, 0.3 mm and below do not (the beam
-#: lands on the rim: the position error, 0.36 mm estimate plus the servo's steady error
-#: under load, exceeds the clearance, and the rim search of the insertion phase does not
-#: recover). The paper's 0.08 mm is therefore not reached; see the README.
-CLEARANCE = 5e-4
+#: Radial clearance (m) of the beam's hole: the paper's 0.08 mm. With the chamfer
+#: (:data:`CHAMFER`) both robots complete it in about 24 s of simulated time; with sharp
+#: edges (``chamfer=0``) the light robot does not (the beam lands on the rim: the position
+#: error, 0.36 mm estimate plus the servo's steady error under load, exceeds the
+#: clearance, and the rim search does not recover; 0.5 mm was its smallest), see the
+#: README and ``benchmarks/bench_validation.py``.
+CLEARANCE = 8e-5
+#: Width (m) of the 45 degree chamfer on the hole's top edge.
+CHAMFER = 2e-3
 BEAM_HALF = (0.02, 0.02, 0.15)
 BEAM_MASS = 2.0
 DRAG_SPEED = 0.02
@@ -104,7 +112,8 @@ class _Logger:
 
 
 def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: float = 60.0,
-                   est_error=(3e-4, -2e-4), frame_path=None, robot: str = "ur5-light") -> dict:
+                   est_error=(3e-4, -2e-4), frame_path=None, robot: str = "ur5-light",
+                   chamfer: float = CHAMFER) -> dict:
     """Pick up, drag, transport and insert the 2 kg beam (module docstring).
 
     The support-beam experiment of design.md section 1.6 (Z23 section 5) under the
@@ -113,7 +122,7 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
     **Arguments:**
 
     - `clearance`: radial clearance of the square hole, the gap on each side (m);
-      default :data:`CLEARANCE` (0.5 mm, the smallest that completes).
+      default :data:`CLEARANCE` (the paper's 0.08 mm).
     - `rate`: control rate (Hz), a divisor of the 2000 Hz physics rate.
     - `t_max`: simulated time (s) after which the task is abandoned as not completed.
     - `est_error`: ``(dx, dy)`` error of the estimated hole centre that the transport and
@@ -122,11 +131,18 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
     - `frame_path`: PNG path for one rendered frame of the final state
       (:func:`._validate.render_frame`, reported under ``"render"``); None renders nothing.
     - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"`` (:mod:`._ur5_description`).
+    - `chamfer`: width (m) of the 45 degree chamfer on the hole's top edge
+      (:func:`._environment.peg_hole_mjcf`); default :data:`CHAMFER` (2 mm), 0 gives
+      sharp edges.
 
     **Returns:** ``{"task", "completed", "time_s", "peak_force_N", "clearance_mm",
     "estimate_error_mm", "beam_offset_in_hole_mm", "phases", "peak_force_by_phase_N",
-    "rate", "real_time_factor"}`` (plus ``"render"``); ``phases`` lists ``(t, name)``
-    of each phase's start, forces are the tared sensor's.
+    "rate", "robot", "chamfer_mm", "max_penetration_mm", "real_time_factor"}`` (plus
+    ``"render"``); ``phases`` lists ``(t, name)`` of each phase's start, forces are the
+    tared sensor's; ``beam_offset_in_hole_mm`` is the x-y offset of the centre of the
+    beam's bottom face from the hole's axis at the end, ``max_penetration_mm`` the
+    deepest beam-hole contact penetration of the insert phase (MuJoCo's soft contact:
+    how far the walls gave way).
     """
     tcp0 = _home_tcp()
     bx, by, bz = BEAM_HALF
@@ -148,7 +164,7 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
     table_geom = box_mjcf("table", ((A[0] + B[0]) / 2, (A[1] + B[1]) / 2, table - 0.02),
                           (0.25, 0.25, 0.02), rgba="0.45 0.35 0.25 1")
     hole = peg_hole_mjcf((B[0], B[1], hole_top), peg_half=bx, clearance=clearance,
-                         depth=hole_depth)
+                         depth=hole_depth, chamfer=chamfer)
     eq = ('<weld name="grasp" body1="tool" body2="beam" active="false" '
           'solref="0.004 1" solimp="0.99 0.999 0.001"/>')
     rig = Ur5Rig("velocity", rate=rate, mjcf=dict(
@@ -160,6 +176,8 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
         m.actuator_biasprm[a, 2] *= SERVO_SCALE
     beam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "beam")
     pad_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "pad")
+    beam_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "beam_geom")
+    hole_geoms = {g for g in range(m.ngeom) if (m.geom(g).name or "").startswith("hole_")}
     log = _Logger()
     B_est = B + np.asarray(est_error)
     st = {"phase": "dock", "t0": 0.0, "anchor": None, "z_ref": None, "done": False}
@@ -276,6 +294,11 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
                 c.rot_Kf[:2] = 0.01
                 set_phase("insert")
         elif ph == "insert":
+            for k in range(d.ncon):           # deepest beam-hole penetration (contact model)
+                con = d.contact[k]
+                if {con.geom1, con.geom2} & hole_geoms and beam_geom in (con.geom1,
+                                                                          con.geom2):
+                    st["pen"] = max(st.get("pen", 0.0), -float(con.dist))
             tq = rig_.w_ext[3:5]
             quiet = (np.linalg.norm(f[:2]) < 2.0 and np.linalg.norm(tq) < 0.3 and f[2] < 3.0)
             st["on_rim"] = f[2] > 1.0
@@ -289,12 +312,15 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
         return t >= t_max
 
     rig.run(t_max + 1.0, external=human, on_tick=tick)
-    beam_xy = d.xpos[beam_id][:2] - B
+    bottom_c = d.xpos[beam_id] + d.xmat[beam_id].reshape(3, 3) @ np.array([0.0, 0.0, -bz])
+    beam_xy = bottom_c[:2] - B
     res = {"task": "beam insertion", "completed": bool(st["done"]), "time_s": float(rig.t),
            "peak_force_N": log.peak, "clearance_mm": clearance * 1e3,
            "estimate_error_mm": [e * 1e3 for e in est_error],
            "beam_offset_in_hole_mm": (beam_xy * 1e3).tolist(),
            "phases": log.phases, "peak_force_by_phase_N": log.peak_by_phase, "rate": rig.rate,
+           "robot": robot, "chamfer_mm": chamfer * 1e3,
+           "max_penetration_mm": st.get("pen", 0.0) * 1e3,
            "real_time_factor": rig.t / max(rig.wall_time, 1e-9)}
     if frame_path is not None:
         from ._validate import render_frame
@@ -380,7 +406,7 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
 
 
 def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
-                 progress=None, robot: str = "ur5-light") -> list:
+                 progress=None, robot: str = "ur5-light", chamfer: float = CHAMFER) -> list:
     """``hrcmap validate --example ur5-assembly``: both experiments; writes
     ``OUT/assembly.json`` (strict JSON, NaN as null), ``OUT/assembly_frame.png`` and, only
     when MuJoCo warned, ``OUT/MUJOCO_LOG.TXT``; each through a temporary file renamed over
@@ -395,6 +421,7 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
     - `clearance`: radial clearance of the beam's hole (m), :func:`beam_insertion`.
     - `progress`: callable taking one message string per experiment, or None (silent).
     - `robot`: the robot of both experiments (each result records it under ``"robot"``).
+    - `chamfer`: the hole's chamfer width (m), :func:`beam_insertion`.
 
     **Returns:** the two results, ``[beam_insertion(...), pin_press(...)]`` (the pin with
     its defaults besides `rate`).
@@ -408,9 +435,10 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
         raise InputError("--out", f"cannot create {out}: {exc.strerror or exc}") from None
     with capture_mujoco_warnings() as warnings:
         if progress:
-            progress(f"beam insertion (clearance {clearance * 1e3:g} mm) ...")
+            progress(f"beam insertion (clearance {clearance * 1e3:g} mm, chamfer "
+                     f"{chamfer * 1e3:g} mm, {robot}) ...")
         beam = beam_insertion(clearance, rate=rate, frame_path=out / "assembly_frame.png",
-                              robot=robot)
+                              robot=robot, chamfer=chamfer)
         if progress:
             progress("interference-fit pin ...")
         pin = pin_press(rate=rate, robot=robot)

@@ -21,6 +21,8 @@ faceting error of its own.
 
 from __future__ import annotations
 
+import math
+
 __all__ = ["CONTACT", "ENV_CLASS", "TOOL_CLASS", "PAYLOAD_CLASS", "wall_mjcf", "peg_hole_mjcf",
            "box_mjcf"]
 
@@ -80,7 +82,7 @@ def wall_mjcf(x: float, *, y: float = 0.0, z: float = 0.3, thickness: float = 0.
 
 
 def peg_hole_mjcf(center, *, peg_half: float, clearance: float, depth: float = 0.03,
-                  outer: float = 0.06, name: str = "hole") -> str:
+                  outer: float = 0.06, name: str = "hole", chamfer: float = 0.0) -> str:
     """A square through-hole for a square peg of half-side `peg_half` (m).
 
     The opening has half-side ``peg_half + clearance``: `clearance` is the gap on each
@@ -97,6 +99,11 @@ def peg_hole_mjcf(center, *, peg_half: float, clearance: float, depth: float = 0
       ``peg_half + clearance``.
     - `name`: prefix of the four wall geoms' names (``{name}_xp``, ``_xm``, ``_yp``,
       ``_ym``).
+    - `chamfer`: width (m) of a 45 degree chamfer on the opening's top edge (what guides
+      a peg whose position error exceeds the clearance); 0 (default) gives sharp edges.
+      Each wall is then lowered by `chamfer` over its inner `chamfer` and a box rotated by
+      45 degrees carries the bevel (``{name}_xp_ch``, ...); the opening at the top is
+      widened by `chamfer` on each side, below it the clearance is unchanged.
 
     **Returns:** the MJCF text of the four environment box geoms (contact parameters
     :data:`CONTACT`), for ``worldbody_extra`` of :func:`ur5_mjcf`.
@@ -105,10 +112,47 @@ def peg_hole_mjcf(center, *, peg_half: float, clearance: float, depth: float = 0
     h = peg_half + clearance
     w = (outer - h) / 2.0           # half-width of each wall
     zc = top - depth / 2.0
-    parts = [
-        box_mjcf(f"{name}_xp", (cx + h + w, cy, zc), (w, outer, depth / 2)),
-        box_mjcf(f"{name}_xm", (cx - h - w, cy, zc), (w, outer, depth / 2)),
-        box_mjcf(f"{name}_yp", (cx, cy + h + w, zc), (h, w, depth / 2)),
-        box_mjcf(f"{name}_ym", (cx, cy - h - w, zc), (h, w, depth / 2)),
-    ]
+    c = float(chamfer)
+    if not 0.0 <= c < min(depth, outer - h):
+        raise ValueError(f"chamfer {c} must be in [0, min(depth, outer - half-opening))")
+    if c == 0.0:
+        parts = [
+            box_mjcf(f"{name}_xp", (cx + h + w, cy, zc), (w, outer, depth / 2)),
+            box_mjcf(f"{name}_xm", (cx - h - w, cy, zc), (w, outer, depth / 2)),
+            box_mjcf(f"{name}_yp", (cx, cy + h + w, zc), (h, w, depth / 2)),
+            box_mjcf(f"{name}_ym", (cx, cy - h - w, zc), (h, w, depth / 2)),
+        ]
+        return "".join(parts)
+    parts = []
+    # Per wall, in its own (n, t) axes: n from the opening into the wall, t along it.
+    # A: the full wall lowered by c; B: its outer part (beyond h + c) up to the top;
+    # R: the bevel, a box rotated 45 deg whose face spans (h, top - c) .. (h + c, top).
+    half_len = c / math.sqrt(2.0)
+    thick = c / (2.0 * math.sqrt(2.0))   # fills the triangle under the bevel
+    for suffix, n_axis, sign, span in (("xp", 0, 1, outer), ("xm", 0, -1, outer),
+                                       ("yp", 1, 1, h), ("ym", 1, -1, h)):
+        def at(nv, tv, zv, n_axis=n_axis, sign=sign):
+            p = [cx, cy, zv]
+            p[n_axis] += sign * nv
+            p[1 - n_axis] += tv
+            return tuple(p)
+
+        def half(hn, ht, hz, n_axis=n_axis):
+            return (hn, ht, hz) if n_axis == 0 else (ht, hn, hz)
+
+        za = top - c
+        parts.append(box_mjcf(f"{name}_{suffix}", at(h + w, 0.0, (za + top - depth) / 2),
+                              half(w, span, (depth - c) / 2)))
+        wb = (outer - h - c) / 2
+        parts.append(box_mjcf(f"{name}_{suffix}_top", at(h + c + wb, 0.0, top - c / 2),
+                              half(wb, span, c / 2)))
+        # Face centre (h + c/2, top - c/2); the box centre lies `thick` into the material.
+        mid = (h + c / 2 + thick / math.sqrt(2.0), top - c / 2 - thick / math.sqrt(2.0))
+        # Rotation about the wall's t axis tilting its local z onto the bevel's normal.
+        ang = -sign * math.pi / 4 if n_axis == 0 else sign * math.pi / 4
+        ax = (0.0, 1.0, 0.0) if n_axis == 0 else (1.0, 0.0, 0.0)
+        q = (math.cos(ang / 2), *(math.sin(ang / 2) * a for a in ax))
+        geom = box_mjcf(f"{name}_{suffix}_ch", at(mid[0], 0.0, mid[1]),
+                        (half_len, span, thick) if n_axis == 0 else (span, half_len, thick))
+        parts.append(geom.replace("/>", f' quat="{" ".join(f"{v:.17g}" for v in q)}"/>', 1))
     return "".join(parts)

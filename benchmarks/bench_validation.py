@@ -12,7 +12,8 @@ the hand (:func:`hrcmap.validation.validate_point`, 3 s), and, unless ``--quick`
 beam insertion at the paper's 0.08 mm clearance with the 2 mm chamfer and with sharp
 edges (:func:`hrcmap.validation.beam_insertion`, up to 60 s simulated), which is the
 measurement behind the README's insertion figures (completed, time, deepest contact
-penetration, bottom-face offset from the hole's axis).
+penetration, bottom-face offset from the hole's axis, final tilt, and the position error
+the insertion starts with).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def main(argv=None) -> dict:
     if not args.quick:
         print(f"\nbeam insertion, clearance {CLEARANCE * 1e3:g} mm, velocity law 500 Hz")
         print(f"{'robot':16s} {'chamfer':>7s} {'done':>5s} {'sim s':>6s} {'RTF':>6s} "
-              f"{'pen mm':>7s} {'offset mm':>16s} {'F_ins N':>7s}")
+              f"{'pen mm':>7s} {'offset mm':>16s} {'F_ins N':>7s} {'tilt mrad':>9s} "
+              f"{'start error mm':>16s}")
         for robot in robots:
             for chamfer in (CHAMFER, 0.0):
                 r = beam_insertion(CLEARANCE, rate=500, t_max=60.0, robot=robot,
@@ -63,7 +65,9 @@ def main(argv=None) -> dict:
                 print(f"{robot:16s} {chamfer * 1e3:5.1f}mm {str(r['completed']):>5s} "
                       f"{r['time_s']:6.2f} {r['real_time_factor']:6.2f} "
                       f"{r['max_penetration_mm']:7.4f} {off:>16s} "
-                      f"{r['peak_force_by_phase_N'].get('insert', float('nan')):7.2f}")
+                      f"{r['peak_force_by_phase_N'].get('insert', float('nan')):7.2f} "
+                      f"{r['tilt_mrad']:9.2f} "
+                      f"{', '.join(f'{v:+.3f}' for v in r['insert_start_error_mm']):>16s}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2, default=float)

@@ -262,3 +262,13 @@ def test_report_names_the_robot_of_each_validated_point():
     col = table.columns.index("robot")
     assert [row[col] for row in table.rows] == ["ur5-description", "ur5-light"]
     assert "(ur5-description, ur5-light)" in sec.paragraphs[0][1]
+
+
+def test_velocity_law_chatters_above_one_on_the_description():
+    """The sampled velocity law's chatter (design.md 1.6) is a property of the law, not of
+    the robot: quiet at loop gain 0.5, chattering at 1.5, continuous model stable."""
+    from hrcmap.validation import velocity_chatter
+
+    quiet, loud = velocity_chatter((0.5, 1.5), duration=0.6, robot="ur5-description")
+    assert quiet["continuous_stable"] and loud["continuous_stable"]
+    assert not quiet["chatters"] and loud["chatters"]

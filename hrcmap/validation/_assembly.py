@@ -137,12 +137,16 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
 
     **Returns:** ``{"task", "completed", "time_s", "peak_force_N", "clearance_mm",
     "estimate_error_mm", "beam_offset_in_hole_mm", "phases", "peak_force_by_phase_N",
-    "rate", "robot", "chamfer_mm", "max_penetration_mm", "real_time_factor"}`` (plus
+    "rate", "robot", "chamfer_mm", "max_penetration_mm", "bottom_depth_mm", "tilt_mrad",
+    "insert_start_error_mm", "real_time_factor"}`` (plus
     ``"render"``); ``phases`` lists ``(t, name)`` of each phase's start, forces are the
     tared sensor's; ``beam_offset_in_hole_mm`` is the x-y offset of the centre of the
     beam's bottom face from the hole's axis at the end, ``max_penetration_mm`` the
     deepest beam-hole contact penetration of the insert phase (MuJoCo's soft contact:
-    how far the walls gave way).
+    how far the walls gave way), ``bottom_depth_mm`` how far the bottom face is below the
+    hole's top (negative: above it) and ``tilt_mrad`` the beam axis' angle to vertical,
+    both at the end; ``insert_start_error_mm`` the beam's x-y offset from the hole's axis
+    when the insertion phase starts (estimate error plus servo error).
     """
     tcp0 = _home_tcp()
     bx, by, bz = BEAM_HALF
@@ -292,6 +296,8 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
                 c.set_axis(2, K_Rp=20.0, K_Rf=INSERT_KRF)
                 c.rot_hold[:2] = 2.0
                 c.rot_Kf[:2] = 0.01
+                # The position error the insertion starts with (estimate + servo), m.
+                st["start_err"] = (d.xpos[beam_id][:2] - B).tolist()
                 set_phase("insert")
         elif ph == "insert":
             for k in range(d.ncon):           # deepest beam-hole penetration (contact model)
@@ -320,6 +326,9 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
            "beam_offset_in_hole_mm": (beam_xy * 1e3).tolist(),
            "phases": log.phases, "peak_force_by_phase_N": log.peak_by_phase, "rate": rig.rate,
            "robot": robot, "chamfer_mm": chamfer * 1e3,
+           "bottom_depth_mm": float((hole_top - bottom_c[2]) * 1e3),
+           "insert_start_error_mm": [e * 1e3 for e in st.get("start_err", [math.nan] * 2)],
+           "tilt_mrad": float(math.acos(min(1.0, d.xmat[beam_id][8])) * 1e3),
            "max_penetration_mm": st.get("pen", 0.0) * 1e3,
            "real_time_factor": rig.t / max(rig.wall_time, 1e-9)}
     if frame_path is not None:

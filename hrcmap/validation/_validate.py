@@ -717,7 +717,8 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     return rec
 
 
-def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0) -> list:
+def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0,
+                     robot="ur5-light") -> list:
     """Mode II under the velocity law with grip damping b_HR = gain / K_Rf (design 1.6).
 
     The continuous model (:func:`._controllers.velocity_law_matrices`) is stable for every
@@ -734,6 +735,7 @@ def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0)
       parameters are :meth:`CoupledParams.create`'s defaults.
     - `rate`: control rate (Hz), a divisor of 2000.
     - `duration`: simulated seconds per run.
+    - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``.
 
     **Returns:** one dict per gain: ``loop_gain``, ``b_HR``, ``continuous_stable``,
     ``chatter_growth_rate`` (1/s), ``chatter_amplitude`` (m/s, last 10 %), ``chatters``.
@@ -745,7 +747,8 @@ def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0)
         g = {k: float(np.asarray(v)) for k, v in p.as_dict().items()}
         Av = velocity_law_matrices(0.0, K_Rf, 0.0, g["K_Hp"], g["K_Hd"], g["K_Hf"],
                                    g["K_HR"], b)
-        mj = simulate_mujoco(p, duration, controller="velocity", rate=rate, b_HR=b)
+        mj = simulate_mujoco(p, duration, controller="velocity", rate=rate, b_HR=b,
+                             robot=robot)
         v = mj["v_R"]
         c = v[1:-1] - 0.5 * (v[:-2] + v[2:])
         rate_c, _ = fit_growth(mj["t"][1:-1], c, diverged=mj["diverged"])
@@ -951,7 +954,7 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
                    "controller": controller, "rate": rate, "mass_scale": mass_scale,
                    "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
         if controller == "velocity":
-            summary["chatter"] = velocity_chatter(rate=rate)
+            summary["chatter"] = velocity_chatter(rate=rate, robot=robot)
         if render and first_rig is not None:
             summary["render"] = render_frame(first_rig.xml, first_rig.d.qpos,
                                              out / "frame.png")

@@ -78,6 +78,7 @@ def test_dynamics_match_pinocchio_at_100_configurations():
                 + np.abs(d.site_xmat[ids.ft_site].reshape(3, 3)
                          - ROT_PI_Z @ pose.rotation).max()]
         worst = np.maximum(worst, errs)
+    print("worst relative errors (M, bias, J, pose)", worst)
     assert worst.max() <= 1e-6, worst
     # The armature is the only difference: without removing it, M differs clearly.
     assert np.linalg.norm(M - Mp) / np.linalg.norm(Mp) > 1e-3

@@ -2,7 +2,11 @@
 
 Public API:
 
-- :func:`ur5_mjcf`, :func:`build_ur5`, :func:`dh_fk`: the UR5 generated from its DH table.
+- :func:`ur5_mjcf`, :func:`build_ur5`, :func:`dh_fk`: the UR5 generated from its DH table
+  (``ur5-light``).
+- :func:`build_robot`, :data:`ROBOTS`, :func:`default_robot`: either robot by name; the
+  community UR5 (``ur5-description``, the ``ur5`` extra) is
+  :func:`._ur5_description.build_description`, its URDF :func:`urdf_path`.
 - :class:`OSCController`, :class:`VelocityController`, :class:`Ur5Rig`: the two controllers
   (design.md eq. 2 by computed torque; the speed-control law of section 1.6) and the loop.
 - :class:`SimHand`, :class:`ForceSensor`: the human arm of eq. 3 and the flange sensor.
@@ -27,6 +31,7 @@ from ._controllers import (
 from ._environment import CONTACT, peg_hole_mjcf, wall_mjcf
 from ._hand import ForceSensor, SimHand
 from ._ur5 import HOME_Q, build_ur5, dh_fk, ur5_mjcf
+from ._ur5_description import ROBOTS, build_robot, default_robot, urdf_path
 from ._validate import (
     TOLERANCES,
     capture_mujoco_warnings,
@@ -62,6 +67,10 @@ __all__ = [
     "build_ur5",
     "dh_fk",
     "ur5_mjcf",
+    "ROBOTS",
+    "build_robot",
+    "default_robot",
+    "urdf_path",
     "TOLERANCES",
     "capture_mujoco_warnings",
     "fit_growth",

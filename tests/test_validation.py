@@ -200,7 +200,7 @@ def cli(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("args,field", [
     (["--points", "K_Rp=20,K_Rf=1"], "points"),
-    (["--controller", "admittance"], "controller"),
+    (["--controller", "admittance"], "--controller"),
     (["--rate", "300"], "rate"),
     (["--mass-scale", "0"], "mass-scale"),
 ])

@@ -16,8 +16,20 @@ Certificates (design.md 3; re-verified in float64 independently of the solver):
 - :func:`certify_switching`, :func:`certify_dwell`, :func:`destabilizing_signal`: switching.
 - :func:`certify_sampled`, :func:`max_stable_period`, :func:`sampled_matrices`: sampled data.
 - :func:`verify_continuous`, :func:`verify_discrete`: the independent re-checks.
+
+Any linear model with 2 <= n <= 12 states (x' = A x + b):
+
+- :func:`linear_analysis`, :func:`linear_analysis_point`, :func:`linear_char_poly`.
+- :func:`certify_linear_points`, :func:`certify_linear_box`.
 """
 
+from ._linear import (
+    LINEAR_ANALYSIS_VARIABLES,
+    linear_analysis,
+    linear_analysis_point,
+    linear_char_poly,
+)
+from ._linear_lmi import certify_linear_box, certify_linear_points
 from ._lmi import (
     CERTIFIED,
     NOT_CERTIFIED,
@@ -58,4 +70,6 @@ __all__ = [
     "sampled_matrices", "certify_dwell", "certify_switching", "destabilizing_signal",
     "ANALYSIS_VARIABLES", "analyze", "analyze_point", "char_poly", "critical_theta",
     "equilibrium", "hurwitz", "paper_criterion", "spectral_abscissa", "stiffness_damping",
+    "LINEAR_ANALYSIS_VARIABLES", "linear_analysis", "linear_analysis_point",
+    "linear_char_poly", "certify_linear_box", "certify_linear_points",
 ]

@@ -1,0 +1,112 @@
+"""Benchmark of the generic n-state linear analysis (issue 11).
+
+    PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_linear.py [--quick]
+
+Prints points per second (compile excluded: every kernel runs once before it is timed;
+best of 3) for
+
+- n = 4 on the coupled model's A: the generic path against the specialised quartic
+  path (``hrcmap.analysis.analyze`` on CoupledParams) on the same points, both through
+  their public numpy-in/numpy-out functions, and the generic jit kernel alone;
+- n = 6 and n = 12 on random matrices (half stable): kernel alone and public function;
+- numpy's batched ``eigvals`` on the same matrices (the per-point alternative);
+
+with the accuracy against numpy eigvals (max |abscissa error| / spectral radius, verdict
+mismatches away from the boundary) and the share of points the fast abscissa hands to
+the numpy fallback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hrcmap.analysis import analyze, linear_analysis
+from hrcmap.analysis._linear import _linear_jit
+from hrcmap.analysis._lmi import coupled_matrices
+from hrcmap.sim import CoupledParams
+
+PAPER = {"K_Hp": 10.0, "K_Hd": 50.0, "K_Hf": 10.0, "K_HR": 30.0, "K_Rd": 10.0, "x_Hr": 0.1}
+
+
+def best_of(fn, reps=3):
+    fn()
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def random_matrices(n, N, seed=0):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((N, n, n))
+    ev = np.linalg.eigvals(A)
+    shift = ev.real.max(1) - np.abs(ev).max(1) * rng.uniform(-0.5, 0.5, N)
+    return A - shift[:, None, None] * np.eye(n)
+
+
+def kernel_rate(A, chunk):
+    """Points/s of the jit kernel alone on device arrays (no numpy edge, no fallback)."""
+    with jax.enable_x64(True):
+        blocks = [jnp.asarray(A[i:i + chunk]) for i in range(0, len(A) - chunk + 1, chunk)]
+
+        def run():
+            for blk in blocks:
+                out = _linear_jit(blk, None, 1e-10, True, False)
+            jax.block_until_ready(out)
+
+        t = best_of(run)
+        conv = np.mean(np.asarray(_linear_jit(blocks[0], None, 1e-10, True, False)["converged"]))
+    return len(blocks) * chunk / t, conv
+
+
+def accuracy(A, r):
+    ev = np.linalg.eigvals(A)
+    sa, rho = ev.real.max(1), np.abs(ev).max(1)
+    away = np.abs(sa) > 1e-6 * rho
+    err = np.max(np.abs(r["spectral_abscissa"] - sa) / rho)
+    return err, int(np.sum(r["stable"][away] != (sa[away] < 0)))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    N = 1 << (16 if args.quick else 18)
+    chunk = 2048
+    print(f"jax {jax.__version__}, devices {jax.devices()}, {N} points, kernel chunk {chunk}")
+
+    rng = np.random.default_rng(0)
+    pts = {"K_Rp": rng.uniform(0.5, 10, N), "K_Rf": rng.uniform(-5.0, 10, N), **PAPER}
+    p = CoupledParams.create(**pts)
+    A4 = coupled_matrices(pts)
+    t_quartic = best_of(lambda: analyze(p))
+    t_generic = best_of(lambda: linear_analysis(A4, chunk=chunk))
+    k4, conv4 = kernel_rate(A4, chunk)
+    err, mis = accuracy(A4, linear_analysis(A4, chunk=chunk))
+    q, g = N / t_quartic, N / t_generic
+    print(f"n=4 coupled: quartic analyze {q:,.0f}/s | generic linear_analysis {g:,.0f}/s "
+          f"(quartic/generic {q / g:.2f}x) | generic kernel {k4:,.0f}/s "
+          f"(quartic/kernel {q / k4:.2f}x) | fast-path converged {conv4:.4f} | "
+          f"max |abscissa err|/rho {err:.1e}, verdict mismatches {mis}")
+
+    for n in (6, 12):
+        M = N if n == 6 else N // 8
+        A = random_matrices(n, M, seed=n)
+        kr, conv = kernel_rate(A, chunk)
+        t_pub = best_of(lambda A=A: linear_analysis(A, chunk=chunk))
+        t_np = best_of(lambda A=A: np.linalg.eigvals(A), reps=1)
+        err, mis = accuracy(A, linear_analysis(A, chunk=chunk))
+        print(f"n={n}: kernel {kr:,.0f}/s | linear_analysis {M / t_pub:,.0f}/s | numpy eigvals "
+              f"{M / t_np:,.0f}/s | fast-path converged {conv:.4f} | "
+              f"max |abscissa err|/rho {err:.1e}, verdict mismatches {mis}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,499 @@
+"""Exact stability analysis of any linear model x' = A x + b with 2 <= n <= 12 states.
+
+The generic counterpart of :mod:`hrcmap.analysis._stability` (whose quartic path is
+specialised to the coupled model, design.md 1.3) for model kinds that declare themselves
+linear: A(p) and a constant input b(p). Like the quartic path, everything is elementwise
+arithmetic over a structure of arrays (one array per matrix entry, the points along the
+trailing axis), which XLA fuses into a few loops; batched ``eigvals`` per point is two
+orders of magnitude slower. Per point:
+
+1. **Scaling.** A is divided by the power of two s = 2^round(log2 max |A_ij|) (exact, so
+   roots scale by s and signs are unchanged): nothing over- or underflows for n = 12.
+2. **Hessenberg reduction** by Householder reflectors, H = Q^T A Q (backward stable:
+   H is exactly similar to A + E with |E| ~ n eps |A|).
+3. **Characteristic polynomial** det(lambda I - H) = lambda^n + a_1 lambda^(n-1) + ... + a_n
+   by La Budde's (Hyman's) recursion on the Hessenberg form,
+   p_k = (lambda - h_kk) p_(k-1) - sum_(i<k) h_ik (h_(i+1,i) ... h_(k,k-1)) p_(i-1).
+   Chosen over Faddeev-LeVerrier, whose traces of matrix powers and Newton identities
+   lose about a digit per degree to cancellation (no backward stability, catastrophic by
+   n ~ 10), and over products of eigenvalues (which would need the eigenvalues). The same
+   recursion on |H| gives a_bar_k >= |a_k|, the size of the terms that cancel in a_k,
+   which scales the tolerance below.
+4. **Routh array** on the coefficients: pivots r_1 = a_1, r_k = Delta_k / Delta_(k-1)
+   (Delta_k the Hurwitz determinants), with a running bound s_k of the size of the terms
+   each pivot is computed from (first order, from a_bar). Hurwitz iff r_1..r_(n-1) > 0
+   and a_n > 0 (Routh-Hurwitz; Delta_n = a_n Delta_(n-1)).
+5. **Spectral abscissa** by bisection on alpha with the same Routh sign test on the
+   shifted polynomial p(lambda + alpha) (Hurwitz iff alpha > max Re lambda: a bracket
+   that is guaranteed, from lo = -a_1/n, the mean real part, to a Gershgorin bound of H),
+   then complex Newton steps on p from the bracket's midpoint; a complex start
+   alpha + i omega takes omega^2 from the Routh auxiliary polynomial (row n-2), a real
+   start is used when p(lo) < 0 (an odd number of real roots in the bracket). A point
+   whose Newton iterate leaves the bracket or has not converged is recomputed with
+   ``numpy.linalg.eigvals`` by :func:`linear_analysis` (close to multiple roots; rare).
+   Aberth-Ehrlich on all n roots was measured too: 4x slower for the same accuracy.
+
+**Tolerance policy (boundary points).** With ``tol`` (default 1e-10, relative):
+
+- ``stable``: r_k > tol s_k for k = 1..n-1 and a_n > tol a_bar_n;
+- ``marginal``: not stable, r_k > tol s_k for k = 1..n-2, and the failing condition(s)
+  are within tolerance of zero: |a_n| <= tol a_bar_n (a zero eigenvalue; det A = 0) or
+  |r_(n-1)| <= tol s_(n-1) (Delta_(n-1) = 0: a pure imaginary pair), neither clearly
+  negative. These are the two generic ways the Hurwitz region is left (its boundary);
+  the point is reported ``stable = False`` and flagged, never guessed.
+- ``crossing`` (int8): 0 stable; 1 "real root through zero": a_n <= tol a_bar_n, i.e.
+  det(-A) <= 0 to tolerance (an odd number of real eigenvalues in Re >= 0, or a zero
+  eigenvalue); 2 "complex pair": unstable with a_n > tol a_bar_n (an even number of
+  eigenvalues in Re >= 0, so a path from the stable region on which det(-A) stays
+  positive leaves it where Delta_(n-1) = 0, through a pure imaginary pair); -1 undefined
+  (non-finite A). At n = 4 on the coupled model 1/2 are its ``boundary`` 1 (divergence,
+  det S <= 0) and 2 (flutter).
+- ``eq_exists`` is ``stable`` (which implies |det A| > tol a_bar_n: A nonsingular to the
+  tolerance) with a finite solution, as in ``analyze`` (design.md 1.2): equilibria of
+  unstable or singular points are NaN.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import InputError
+from .._x64 import float64
+
+__all__ = [
+    "LINEAR_ANALYSIS_VARIABLES",
+    "MIN_STATES",
+    "MAX_STATES",
+    "TOL",
+    "linear_char_poly",
+    "linear_analysis_point",
+    "linear_analysis",
+]
+
+MIN_STATES, MAX_STATES = 2, 12
+#: Default relative tolerance of the boundary tests (module docstring).
+TOL = 1e-10
+CROSSING_STABLE, CROSSING_REAL, CROSSING_COMPLEX, CROSSING_UNDEFINED = 0, 1, 2, -1
+#: Bisection steps of the abscissa bracket and Newton steps after it (bench_linear.py).
+BISECTION_STEPS, NEWTON_STEPS = 16, 4
+
+LINEAR_ANALYSIS_VARIABLES = {
+    "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz, to tol)"),
+    "marginal": ("", "on the stability boundary to tol: a zero root or an imaginary pair"),
+    "spectral_abscissa": ("1/s", "max Re(lambda) of A"),
+    "crossing": ("", "0 stable, 1 real root through zero (det(-A) <= 0), 2 complex pair "
+                     "(det(-A) > 0, unstable), -1 undefined"),
+    "damping_ratio": ("", "-Re/|lambda| of the dominant eigenvalue (1 if real negative)"),
+    "det_neg_A": ("", "det(-A) = a_n, the characteristic polynomial's constant term"),
+    "hurwitz_margin": ("", "Routh pivot r_(n-1) = Delta_(n-1)/Delta_(n-2) relative to its "
+                           "term size (imaginary-pair boundary at 0)"),
+    "x_eq": ("", "equilibrium x solving A x + b = 0, shape (..., n) (NaN: none, or unstable)"),
+    "eq_exists": ("", "a stable equilibrium exists"),
+}
+
+
+# ------------------------------------------------------------------ elementwise pieces
+
+
+def _hessenberg(H):
+    """Householder reduction of H (n, n, ...) (points last) to upper Hessenberg Q^T H Q.
+
+    Array operations on whole rows and columns (a few per step, so the compiled program
+    stays small at n = 12). **Returns:** ``(H, reflectors)``; reflector k is
+    ``(v, beta)``, v of shape (n-k-1, ...), acting on indices k+1..n-1 as
+    I - beta v v^T (beta = 0 where the column is already reduced)."""
+    n = H.shape[0]
+    refl = []
+    for k in range(n - 2):
+        x = H[k + 1:, k]
+        nrm = jnp.sqrt(jnp.sum(x * x, 0))
+        alpha = jnp.where(x[0] >= 0, -nrm, nrm)  # -sign(x0) |x|: no cancellation in v0
+        v = x.at[0].add(-alpha)
+        vtv = jnp.sum(v * v, 0)
+        live = vtv > 0
+        beta = jnp.where(live, 2.0 / jnp.where(live, vtv, 1.0), 0.0)
+        w = beta * jnp.sum(v[:, None] * H[k + 1:, k + 1:], 0)
+        H = H.at[k + 1:, k + 1:].add(-v[:, None] * w[None])
+        # Column k becomes alpha e_1 exactly (no rounding residue below the subdiagonal).
+        col = jnp.zeros_like(x).at[0].set(alpha)
+        H = H.at[k + 1:, k].set(jnp.where(live, col, x))
+        u = beta * jnp.sum(H[:, k + 1:] * v[None], 1)
+        H = H.at[:, k + 1:].add(-u[:, None] * v[None])
+        refl.append((v, beta))
+    return H, refl
+
+
+def _char_poly(H, absolute=False):
+    """Coefficients [1, a_1, ..., a_n] of det(lambda I - H), H (n, n, ...) upper
+    Hessenberg, by La Budde's recursion (module docstring, step 3).
+
+    ``absolute=True`` runs the recursion on |H| with every sign +: coefficients a_bar_k
+    bounding the terms summed in a_k (the cancellation scale of the tolerance)."""
+    n = H.shape[0]
+    Hf = jnp.abs(H) if absolute else H
+    sg = 1.0 if absolute else -1.0
+    one = jnp.ones_like(H[0, 0])[None]
+    zero = jnp.zeros_like(one)
+    P = [one]  # P[k]: coefficients of p_k, shape (k + 1, ...), highest degree first
+    for k in range(1, n + 1):
+        m = k - 1
+        prev = P[k - 1]
+        new = jnp.concatenate([prev, zero]) + sg * Hf[m, m] * jnp.concatenate([zero, prev])
+        if m > 0:
+            sub = jnp.stack([Hf[i + 1, i] for i in range(m)])
+            # t[i0] = h_(i0, m) h_(i0+1, i0) ... h_(m, m-1)
+            t = Hf[:m, m] * jnp.cumprod(sub[::-1], 0)[::-1]
+            for i0 in range(m):
+                new = new.at[k - i0:].add(sg * t[i0] * P[i0])
+        P.append(new)
+    return list(P[n])
+
+
+def _routh(c, cs):
+    """Routh pivots r_1..r_(n-1) of the monic polynomial `c` and their term sizes.
+
+    ``cs`` are the coefficients' term sizes (a_bar). Row k+1 = row k-1 shifted minus
+    q row k with q = r_(k-1) / r_k; the size of each entry bounds, to first order, the
+    terms it is computed from (its rounding error is ~eps times it)."""
+    n = len(c) - 1
+    L = n // 2 + 1
+
+    def row(seq, start):
+        return [seq[i] if i <= n else 0.0 for i in range(start, start + 2 * L, 2)]
+
+    r0, r1, s0, s1 = row(c, 0), row(c, 1), row(cs, 0), row(cs, 1)
+    piv, size = [r1[0]], [s1[0]]
+    for _ in range(1, n - 1):
+        d = jnp.where(r1[0] != 0, r1[0], 1.0)
+        q = r0[0] / d
+        aq = jnp.abs(q)
+        sq = aq * (s0[0] / jnp.where(r0[0] != 0, jnp.abs(r0[0]), 1.0)
+                   + s1[0] / jnp.abs(d))
+        r2 = [r0[j + 1] - q * r1[j + 1] for j in range(L - 1)] + [0.0]
+        s2 = [s0[j + 1] + aq * s1[j + 1] + sq * jnp.abs(r1[j + 1]) for j in range(L - 1)] + [0.0]
+        r0, r1, s0, s1 = r1, r2, s1, s2
+        piv.append(r1[0])
+        size.append(s1[0])
+    return piv, size, r0
+
+
+def _hurwitz_sign(c):
+    """Strict Routh-Hurwitz sign test of the monic polynomial `c` (no tolerance).
+
+    **Returns:** ``(hurwitz, row)``, row n-2 of the array (the auxiliary polynomial's
+    coefficients r_(n-2) mu^2 + row[1] where the last pivot vanishes)."""
+    n = len(c) - 1
+    L = n // 2 + 1
+    r0 = [c[i] if i <= n else 0.0 for i in range(0, 2 * L, 2)]
+    r1 = [c[i] if i <= n else 0.0 for i in range(1, 2 * L, 2)]
+    ok = (c[n] > 0) & (r1[0] > 0)
+    for _ in range(1, n - 1):
+        q = r0[0] / jnp.where(r1[0] > 0, r1[0], 1.0)
+        r0, r1 = r1, [r0[j + 1] - q * r1[j + 1] for j in range(L - 1)] + [0.0]
+        ok = ok & (r1[0] > 0)
+    return ok, r0
+
+
+def _taylor_shift(c, a):
+    """Coefficients of p(mu + a) from those of p (descending; Horner's scheme)."""
+    b = list(c)
+    n = len(c) - 1
+    for i in range(n):
+        for j in range(1, n - i + 1):
+            b[j] = b[j] + a * b[j - 1]
+    return b
+
+
+def _horner_complex(c, x, y):
+    """p(z) and p'(z) at z = x + i y, as real and imaginary parts."""
+    pr, pi = jnp.ones_like(x), jnp.zeros_like(x)
+    dr, di = jnp.zeros_like(x), jnp.zeros_like(x)
+    for ck in c[1:]:
+        dr, di = dr * x - di * y + pr, dr * y + di * x + pi
+        pr, pi = pr * x - pi * y + ck, pr * y + pi * x
+    return pr, pi, dr, di
+
+
+def _abscissa(c, H, steps=BISECTION_STEPS, newton=NEWTON_STEPS):
+    """Dominant root (x, y >= 0) of the monic polynomial `c` (the characteristic
+    polynomial of H) and whether it is trustworthy (module docstring, step 5)."""
+    n = len(c) - 1
+    lo = -c[1] / n  # mean real part <= max real part
+    d = jnp.diagonal(H, 0, 0, 1)
+    d = jnp.moveaxis(d, -1, 0)
+    aH = jnp.abs(H)
+    rows = jnp.max(d + jnp.sum(aH, 1) - jnp.abs(d), 0)
+    cols = jnp.max(d + jnp.sum(aH, 0) - jnp.abs(d), 0)
+    # Gershgorin (rows or columns) bounds every Re lambda; nudged so hi > lo.
+    hi = jnp.maximum(jnp.minimum(rows, cols), lo) + 1e-12 * (1.0 + jnp.abs(lo))
+
+    def body(_, s):
+        lo, hi = s
+        mid = 0.5 * (lo + hi)
+        ok = _hurwitz_sign(_taylor_shift(c, mid))[0]
+        return jnp.where(ok, lo, mid), jnp.where(ok, mid, hi)
+
+    lo, hi = jax.lax.fori_loop(0, steps, body, (lo, hi))
+    mid = 0.5 * (lo + hi)
+    _, aux = _hurwitz_sign(_taylor_shift(c, mid))
+    w2 = aux[1] / jnp.where(aux[0] != 0, aux[0], 1.0)
+    p_lo = _horner_complex(c, lo, jnp.zeros_like(lo))[0]
+    x = mid
+    y = jnp.where(p_lo < 0, 0.0, jnp.sqrt(jnp.maximum(w2, 0.0)))
+    step = jnp.full_like(x, jnp.inf)
+    for _ in range(newton):
+        pr, pi, dr, di = _horner_complex(c, x, y)
+        m = dr * dr + di * di
+        inv = 1.0 / jnp.where(m > 0, m, 1.0)
+        ux, uy = (pr * dr + pi * di) * inv, (pi * dr - pr * di) * inv
+        ux, uy = jnp.where(m > 0, ux, 0.0), jnp.where(m > 0, uy, 0.0)
+        x, y = x - ux, y - uy
+        step = jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
+    slack = 1e-12 * (1.0 + jnp.abs(x) + jnp.abs(y))
+    conv = (step <= slack) & (x >= lo - slack) & (x <= hi + slack) & jnp.isfinite(x)
+    return x, jnp.abs(y), conv
+
+
+def _solve_hessenberg(H, refl, rhs):
+    """x with Q H Q^T x = rhs (H (n, n, ...) Hessenberg, rhs (n, ...)): reflect, Givens QR
+    of H (backward stable, no pivoting needed), back substitution, reflect back."""
+    n = H.shape[0]
+    for k, (v, beta) in enumerate(refl):  # Q^T rhs
+        w = beta * jnp.sum(v * rhs[k + 1:], 0)
+        rhs = rhs.at[k + 1:].add(-v * w)
+    R = H
+    for k in range(n - 1):
+        a, b = R[k, k], R[k + 1, k]
+        r = jnp.hypot(a, b)
+        live = r > 0
+        c = jnp.where(live, a / jnp.where(live, r, 1.0), 1.0)
+        s = jnp.where(live, b / jnp.where(live, r, 1.0), 0.0)
+        x, y = R[k, k:], R[k + 1, k:]
+        R = R.at[k, k:].set(c * x + s * y).at[k + 1, k:].set(c * y - s * x)
+        x, y = rhs[k], rhs[k + 1]
+        rhs = rhs.at[k].set(c * x + s * y).at[k + 1].set(c * y - s * x)
+    y = [None] * n
+    for i in range(n - 1, -1, -1):
+        acc = rhs[i] - sum(R[i, j] * y[j] for j in range(i + 1, n))
+        y[i] = acc / jnp.where(R[i, i] != 0, R[i, i], 1.0)
+    y = jnp.stack(y)
+    for k in range(len(refl) - 1, -1, -1):  # Q y
+        v, beta = refl[k]
+        w = beta * jnp.sum(v * y[k + 1:], 0)
+        y = y.at[k + 1:].add(-v * w)
+    return y
+
+
+def _scale_exponent(A):
+    """Integer e with 2^e ~ max |A_ij| (0 for a zero matrix), A (n, n, ...)."""
+    big = jnp.max(jnp.abs(A), axis=(0, 1))
+    return jnp.where(big > 0, jnp.round(jnp.log2(jnp.where(big > 0, big, 1.0))), 0.0
+                     ).astype(jnp.int32)
+
+
+def _analysis(At, bt, tol, abscissa):
+    """The analysis variables from A (n, n, ...) and b (n, ...) or None, points last."""
+    n = At.shape[0]
+    e = _scale_exponent(At)
+    H, refl = _hessenberg(jnp.ldexp(At, -e))
+    c = _char_poly(H)
+    cs = _char_poly(H, absolute=True)
+    piv, size, _ = _routh(c, cs)
+    inner = jnp.ones_like(c[n], dtype=bool)
+    for r, s in zip(piv[:-1], size[:-1], strict=True):
+        inner = inner & (r > tol * s)
+    rl, sl = piv[-1], size[-1]
+    an, san = c[n], cs[n]
+    stable = inner & (rl > tol * sl) & (an > tol * san)
+    near = (jnp.abs(rl) <= tol * sl) | (jnp.abs(an) <= tol * san)
+    marginal = ~stable & inner & (rl >= -tol * sl) & (an >= -tol * san) & near
+    crossing = jnp.where(stable, CROSSING_STABLE,
+                         jnp.where(an > tol * san, CROSSING_COMPLEX, CROSSING_REAL))
+    out = {
+        "stable": stable,
+        "marginal": marginal,
+        "crossing": crossing.astype(jnp.int8),
+        "det_neg_A": jnp.ldexp(an, n * e),
+        "hurwitz_margin": rl / jnp.where(sl > 0, sl, 1.0),
+    }
+    if abscissa:
+        x, y, conv = _abscissa(c, H)
+        r = jnp.hypot(x, y)
+        out["spectral_abscissa"] = jnp.ldexp(x, e)
+        out["damping_ratio"] = jnp.where(r > 0, -x / jnp.where(r > 0, r, 1.0), jnp.nan)
+        out["dominant_imag"] = jnp.ldexp(y, e)
+        out["converged"] = conv
+    if bt is None:
+        bt = jnp.zeros_like(At[0])
+    xs = _solve_hessenberg(H, refl, -jnp.ldexp(bt, -e))
+    ok = stable & jnp.all(jnp.isfinite(xs), 0)
+    out["x_eq"] = jnp.moveaxis(jnp.where(ok, xs, jnp.nan), 0, -1)
+    out["eq_exists"] = ok
+    return out
+
+
+def linear_char_poly(A):
+    """Characteristic polynomial det(lambda I - A) = lambda^n + a_1 lambda^(n-1) + ... + a_n
+    (Householder Hessenberg form, then La Budde's recursion; module docstring, steps 2-3).
+
+    Pure JAX and elementwise over the leading axes (jit/vmap-friendly); call it with
+    float64 enabled (``jax.enable_x64``) for float64 results.
+
+    **Arguments:**
+
+    - `A`: array of shape (..., n, n).
+
+    **Returns:** array (..., n + 1) of [1, a_1, ..., a_n] (a_1 = -trace A,
+    a_n = det(-A)).
+    """
+    At = jnp.moveaxis(jnp.asarray(A), (-2, -1), (0, 1))
+    e = _scale_exponent(At)
+    H, _ = _hessenberg(jnp.ldexp(At, -e))
+    c = _char_poly(H)
+    return jnp.stack([jnp.ldexp(jnp.ones_like(c[-1]) * ck, k * e) for k, ck in enumerate(c)],
+                     axis=-1)
+
+
+def linear_analysis_point(A, b=None, tol: float = TOL, abscissa: bool = True) -> dict:
+    """Analysis variables of :data:`LINEAR_ANALYSIS_VARIABLES` for x' = A x + b, pure JAX.
+
+    Elementwise over the leading axes of `A` (one point or a batch) and ``jax.vmap``-able.
+    The spectral abscissa here is the fast path only: ``converged`` says where it is
+    trustworthy (:func:`linear_analysis` recomputes the others with numpy). Call with
+    float64 enabled (``jax.enable_x64``).
+
+    **Arguments:**
+
+    - `A`: array (..., n, n), 2 <= n <= 12 (not checked here).
+    - `b`: constant input (..., n), or None for b = 0.
+    - `tol`: relative tolerance of the boundary tests (module docstring; default 1e-10).
+    - `abscissa`: also compute ``spectral_abscissa``, ``damping_ratio``,
+      ``dominant_imag`` (|Im| of the dominant eigenvalue) and ``converged``.
+
+    **Returns:** dict of arrays with the leading shape (``x_eq``: (..., n)).
+    """
+    At = jnp.moveaxis(jnp.asarray(A), (-2, -1), (0, 1))
+    bt = None if b is None else jnp.moveaxis(jnp.asarray(b), -1, 0)
+    return _analysis(At, bt, tol, abscissa)
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3, 4))
+def _linear_jit(A, b, tol, abscissa, has_b):
+    # Points last: every entry is a contiguous array, so each elementwise step is one
+    # vectorised loop.
+    return _analysis(jnp.moveaxis(A, 0, -1), jnp.moveaxis(b, 0, -1) if has_b else None,
+                     tol, abscissa)
+
+
+def _check(A, b):
+    """A as float64 (N, n, n) and b as (N, n) or None, with the leading shape."""
+    try:
+        A = np.asarray(A, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("A", "expected an array of numbers of shape (..., n, n)") from None
+    if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
+        raise InputError("A", f"expected shape (..., n, n), got {A.shape}")
+    n = A.shape[-1]
+    if not MIN_STATES <= n <= MAX_STATES:
+        raise InputError("A", f"{n} states; the linear analysis takes {MIN_STATES} to "
+                         f"{MAX_STATES}")
+    lead = A.shape[:-2]
+    if b is not None:
+        try:
+            b = np.asarray(b, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError("b", "expected an array of numbers of shape (..., n)") from None
+        if b.ndim < 1 or b.shape[-1] != n:
+            raise InputError("b", f"expected shape (..., {n}), got {b.shape}")
+        try:
+            lead = np.broadcast_shapes(lead, b.shape[:-1])
+        except ValueError:
+            raise InputError("b", f"shape {b.shape} does not broadcast with A's "
+                             f"{A.shape}") from None
+        b = np.broadcast_to(b, lead + (n,)).reshape(-1, n)
+    A = np.broadcast_to(A, lead + (n, n)).reshape(-1, n, n)
+    return A, b, lead
+
+
+def _dominant(ev):
+    """Per row: the eigenvalue with the largest real part (the one with Im >= 0 of a
+    pair)."""
+    i = np.lexsort((ev.imag, ev.real), axis=-1)[..., -1]
+    return np.take_along_axis(ev, i[..., None], -1)[..., 0]
+
+
+@float64
+def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
+                    chunk: int = 1 << 16) -> dict[str, np.ndarray]:
+    """Batched exact analysis of x' = A x + b (jit, float64) for 2 <= n <= 12 states.
+
+    Verdict, boundary and equilibrium as the module docstring defines them; the spectral
+    abscissa is the fast path's where it converged and inside its guaranteed bracket,
+    ``numpy.linalg.eigvals`` elsewhere (close to multiple eigenvalues). Points with
+    non-finite entries are results, not errors: ``stable``/``marginal``/``eq_exists``
+    False, ``crossing`` -1, floats NaN.
+
+    **Arguments:**
+
+    - `A`: system matrices, shape (..., n, n), 2 <= n <= 12.
+    - `b`: constant input, shape (..., n) broadcastable against A's leading shape, or
+      None (b = 0: x_eq = 0 where it exists).
+    - `tol`: relative tolerance of the boundary tests (default :data:`TOL` = 1e-10).
+    - `abscissa`: also compute ``spectral_abscissa`` and ``damping_ratio`` (default True).
+    - `chunk`: points per kernel call (memory is bounded by it).
+
+    **Returns:** dict of numpy arrays with A's (broadcast) leading shape, keys as
+    :data:`LINEAR_ANALYSIS_VARIABLES` (without the abscissa's when `abscissa` is False);
+    ``x_eq`` has a trailing axis of length n.
+
+    **Raises:** :class:`hrcmap.InputError` for a shape that is not (..., n, n) with
+    2 <= n <= 12, or a `b` that does not match.
+    """
+    if not (isinstance(tol, (int, float)) and 0.0 <= tol < 1.0):
+        raise InputError("tol", f"expected a number in [0, 1), got {tol!r}")
+    A, b, lead = _check(A, b)
+    N, n, _ = A.shape
+    bad = ~np.all(np.isfinite(A), axis=(1, 2))
+    if b is not None:
+        bad = bad | ~np.all(np.isfinite(b), axis=1)
+    if bad.any():
+        A = np.where(bad[:, None, None], 0.0, A)
+        if b is not None:
+            b = np.where(bad[:, None], 0.0, b)
+    # Power-of-two kernel sizes: a handful of compiled shapes serve every batch size.
+    size = max(64, min(int(chunk), 1 << max(0, N - 1).bit_length()))
+    parts = []
+    for lo in range(0, N, size):
+        m = min(size, N - lo)
+        sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), N - 1)
+        out = _linear_jit(jnp.asarray(A[sel]), None if b is None else jnp.asarray(b[sel]),
+                          float(tol), bool(abscissa), b is not None)
+        parts.append({k: np.array(v[:m]) for k, v in out.items()})
+    res = {k: np.concatenate([q[k] for q in parts]) if len(parts) > 1 else parts[0][k]
+           for k in parts[0]}
+    if abscissa:
+        conv = res.pop("converged")
+        res.pop("dominant_imag")
+        sa = res["spectral_abscissa"]
+        odd = ~conv | (res["stable"] & (sa >= 0)) | (~res["stable"] & ~res["marginal"]
+                                                      & (sa < 0))
+        idx = np.flatnonzero(odd & ~bad)
+        if idx.size:
+            lam = _dominant(np.linalg.eigvals(A[idx]))
+            sa[idx] = lam.real
+            r = np.abs(lam)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                res["damping_ratio"][idx] = np.where(r > 0, -lam.real / r, np.nan)
+    if bad.any():
+        for k, v in res.items():
+            if v.dtype == bool:
+                v[bad] = False
+            elif k == "crossing":
+                v[bad] = CROSSING_UNDEFINED
+            else:
+                v[bad] = np.nan
+    return {k: v.reshape(lead + v.shape[1:]) for k, v in res.items()}

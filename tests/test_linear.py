@@ -1,0 +1,275 @@
+"""n-state linear analysis and certificates (issue 11) against independent oracles:
+numpy eigvals / solve, scipy's Lyapunov solver, the coupled model's quartic path."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from helpers import random_points
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hrcmap import InputError
+from hrcmap.analysis import (
+    analyze,
+    certify_linear_box,
+    certify_linear_points,
+    linear_analysis,
+    linear_analysis_point,
+    linear_char_poly,
+)
+from hrcmap.analysis._lmi import coupled_matrices
+from hrcmap.sim import CoupledParams
+
+
+def _random(n, N, seed):
+    """Random matrices with spectral abscissae spread around 0 (stable and unstable)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((N, n, n)) * rng.uniform(0.1, 10.0, (N, 1, 1))
+    ev = np.linalg.eigvals(A)
+    shift = ev.real.max(1) - np.abs(ev).max(1) * rng.uniform(-0.5, 0.5, N)
+    return A - shift[:, None, None] * np.eye(n)
+
+
+def _dominant(ev):
+    i = np.lexsort((ev.imag, ev.real), axis=-1)[..., -1]
+    return np.take_along_axis(ev, i[..., None], -1)[..., 0]
+
+
+def _similar(eigs, seed):
+    """A real matrix with the given spectrum (2x2 blocks for pairs), randomly rotated."""
+    blocks = []
+    for z in eigs:
+        if isinstance(z, complex):
+            blocks.append(np.array([[z.real, z.imag], [-z.imag, z.real]]))
+        else:
+            blocks.append(np.array([[z]]))
+    D = sla.block_diag(*blocks)
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal(D.shape))
+    return Q @ D @ Q.T
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 6, 12])
+def test_matches_numpy_eigvals_and_solve(n):
+    A = _random(n, 300, n)
+    b = np.random.default_rng(n).standard_normal((300, n))
+    r = linear_analysis(A, b)
+    ev = np.linalg.eigvals(A)
+    sa, rho = ev.real.max(1), np.abs(ev).max(1)
+    away = np.abs(sa) > 1e-6 * rho
+    assert away.mean() > 0.95 and 0.2 < (sa < 0).mean() < 0.8
+    np.testing.assert_array_equal(r["stable"][away], sa[away] < 0)
+    assert not r["marginal"][away].any()
+    assert np.all(np.abs(r["spectral_abscissa"] - sa) <= 1e-10 * rho)
+    lam = _dominant(ev)
+    zeta = -lam.real / np.abs(lam)
+    # Where two dominant candidates tie, either is right: compare where they do not.
+    tol = 1e-9 * rho[:, None]
+    other = (np.abs(ev - lam[:, None]) > tol) & (np.abs(ev - lam.conj()[:, None]) > tol)
+    clear = sa - np.where(other, ev.real, -np.inf).max(1) > 1e-6 * rho
+    np.testing.assert_allclose(r["damping_ratio"][clear], zeta[clear], atol=1e-8)
+    x = np.linalg.solve(A, -b[..., None])[..., 0]
+    st_ = r["stable"]
+    np.testing.assert_array_equal(r["eq_exists"], st_)
+    np.testing.assert_allclose(r["x_eq"][st_], x[st_], rtol=1e-8, atol=1e-10)
+    assert np.isnan(r["x_eq"][~st_]).all()
+    # crossing 1 exactly where det(-A) <= 0 among the unstable points
+    un = ~st_
+    np.testing.assert_array_equal(r["crossing"][un] == 1, np.linalg.det(-A[un]) <= 0)
+    np.testing.assert_array_equal(r["crossing"][st_], 0)
+    c = _charpoly(A[:5])
+    ref = np.array([np.poly(a) for a in A[:5]])
+    assert np.all(np.abs(c - ref) <= 1e-9 * (1 + rho[:5, None]) ** np.arange(n + 1))
+
+
+def _charpoly(A):
+    with jax.enable_x64(True):
+        return np.asarray(linear_char_poly(jnp.asarray(A)))
+
+
+@pytest.mark.parametrize(("eigs", "crossing"), [
+    ([0.0, -1.0, -2.0, -3.0], 1),
+    ([0.0, complex(-1.0, 2.0), -0.5], 1),
+    ([complex(0.0, 1.5), -1.0, -2.0], 2),
+    ([complex(0.0, 0.7), complex(-0.3, 4.0), -1.0, -5.0], 2),
+])
+def test_boundary_points_are_marginal(eigs, crossing):
+    A = np.stack([_similar(eigs, s) for s in range(4)])
+    r = linear_analysis(A, np.ones(A.shape[-1]))
+    assert not r["stable"].any()
+    assert r["marginal"].all()
+    np.testing.assert_array_equal(r["crossing"], crossing)
+    assert not r["eq_exists"].any() and np.isnan(r["x_eq"]).all()
+    assert np.all(np.abs(r["spectral_abscissa"]) < 1e-9)
+    # ... and never certified, never a crash
+    c = certify_linear_points(A)
+    assert not c["certified"].any() and np.isnan(c["decay_rate"]).all()
+
+
+@pytest.mark.parametrize(("eigs", "crossing", "zeta"), [
+    ([-1.0, complex(-0.5, 2.0), -3.0], 0, 0.5 / np.hypot(0.5, 2.0)),
+    ([-0.2, complex(-0.5, 2.0), -3.0], 0, 1.0),
+    ([1.0, -1.0, -2.0], 1, -1.0),
+    ([complex(0.5, 2.0), -1.0], 2, -0.5 / np.hypot(0.5, 2.0)),
+    ([1.0, 2.0, -1.0, -4.0], 2, -1.0),  # two real roots out: det(-A) > 0, type 2
+])
+def test_crossing_and_damping_on_constructed_spectra(eigs, crossing, zeta):
+    A = _similar(eigs, 7)
+    r = linear_analysis(A)
+    assert r["crossing"] == crossing and r["stable"] == (crossing == 0)
+    assert not r["marginal"]
+    np.testing.assert_allclose(r["damping_ratio"], zeta, atol=1e-9)
+    assert np.isclose(r["spectral_abscissa"], max(complex(z).real for z in eigs), atol=1e-10)
+
+
+def test_vmap_equals_pointwise_and_batch():
+    A = _random(5, 4, 3)
+    b = np.random.default_rng(1).standard_normal((4, 5))
+    with jax.enable_x64(True):
+        f = jax.jit(jax.vmap(linear_analysis_point))
+        batched = jax.tree.map(np.asarray, f(jnp.asarray(A), jnp.asarray(b)))
+        g = jax.jit(linear_analysis_point)
+        for i in range(len(A)):
+            one = g(jnp.asarray(A[i]), jnp.asarray(b[i]))
+            for k, v in one.items():
+                np.testing.assert_allclose(np.asarray(v), batched[k][i], rtol=1e-13,
+                                           atol=1e-300, err_msg=k)
+    r = linear_analysis(A, b)
+    for k in ("stable", "crossing", "x_eq", "spectral_abscissa"):
+        np.testing.assert_allclose(r[k], batched[k], rtol=1e-12, err_msg=k)
+    # leading shapes are kept, b broadcasts
+    r2 = linear_analysis(A.reshape(2, 2, 5, 5), b[0])
+    assert r2["x_eq"].shape == (2, 2, 5) and r2["stable"].shape == (2, 2)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-3, 1e3), n=st.sampled_from([3, 5]))
+def test_property_verdict_and_abscissa(seed, scale, n):
+    A = _random(n, 64, seed) * scale
+    r = linear_analysis(A)
+    ev = np.linalg.eigvals(A)
+    sa, rho = ev.real.max(1), np.abs(ev).max(1)
+    away = np.abs(sa) > 1e-6 * rho
+    np.testing.assert_array_equal(r["stable"][away], sa[away] < 0)
+    assert np.all(np.abs(r["spectral_abscissa"] - sa) <= 1e-10 * rho)
+
+
+def test_coupled_model_cross_check():
+    pts = random_points(400, seed=5)
+    r0 = analyze(CoupledParams.create(**pts))
+    A = coupled_matrices(pts)
+    b = np.zeros((400, 4))
+    b[:, 2], b[:, 3] = pts["K_Rp"] * pts["x_Rr"], pts["K_Hp"] * pts["x_Hr"]
+    r = linear_analysis(A, b)
+    assert 0.2 < r0["stable"].mean() < 0.9
+    np.testing.assert_array_equal(r["stable"], r0["stable"])
+    np.testing.assert_array_equal(r["crossing"], r0["boundary"])
+    scale = np.abs(np.linalg.eigvals(A)).max(1)
+    assert np.all(np.abs(r["spectral_abscissa"] - r0["spectral_abscissa"]) <= 1e-10 * scale)
+    np.testing.assert_array_equal(r["eq_exists"], r0["eq_exists"])
+    ok = r0["eq_exists"]
+    np.testing.assert_allclose(r["x_eq"][ok, 0], r0["x_R_eq"][ok], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(r["x_eq"][ok, 1], r0["x_H_eq"][ok], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(r["x_eq"][ok, 2:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(r["det_neg_A"], r0["det_S"], rtol=1e-9)
+
+
+def test_certify_points_against_scipy_lyapunov():
+    A = _random(5, 60, 11)
+    c = certify_linear_points(A)
+    sa = np.linalg.eigvals(A).real.max(1)
+    np.testing.assert_array_equal(c["certified"], sa < 0)
+    ok = c["certified"]
+    alpha = c["decay_rate"][ok]
+    assert np.all(alpha < -sa[ok]) and np.all(alpha >= 0.5 * -sa[ok])
+    for Ai, Pi, a in zip(A[ok], c["P"][ok], alpha, strict=True):
+        Ps = sla.solve_continuous_lyapunov((Ai + a * np.eye(5)).T, -np.eye(5))
+        np.testing.assert_allclose(Pi, Ps / np.linalg.eigvalsh(Ps)[-1], rtol=1e-6, atol=1e-9)
+        assert np.linalg.eigvalsh(Pi)[0] > 0
+        assert np.linalg.eigvalsh(Ai.T @ Pi + Pi @ Ai + 2 * a * Pi)[-1] < 0
+    assert np.isnan(c["decay_rate"][~ok]).all()
+
+
+def test_certify_points_degenerate_inputs_are_results():
+    A = np.zeros((3, 4, 4))
+    A[1] = _similar([-1.0, -2.0, -3.0, -4.0], 0)
+    A[2, 0, 0] = np.nan
+    c = certify_linear_points(A)
+    np.testing.assert_array_equal(c["certified"], [False, True, False])
+    assert c["status"][2] == 2  # solver_failed: non-finite
+    r = linear_analysis(A)
+    assert r["crossing"][2] == -1 and not r["stable"][2] and np.isnan(r["x_eq"][2]).all()
+    assert not r["stable"][0] and r["crossing"][0] == 1  # A = 0: det(-A) = 0
+
+
+# ------------------------------------------------------------------ boxes (chain of masses)
+
+
+def _chain(p):
+    """Two masses between walls: springs k1, k2 (to the wall / between), damping c on
+    each; x = [x1, x2, v1, v2]. Affine in k1, k2, c separately: multi-affine."""
+    k1, k2, c = (np.asarray(p[k], dtype=float) for k in ("k1", "k2", "c"))
+    k1, k2, c = np.broadcast_arrays(k1, k2, c)
+    A = np.zeros(k1.shape + (4, 4))
+    A[..., 0, 2] = A[..., 1, 3] = 1.0
+    A[..., 2, 0], A[..., 2, 1] = -(k1 + k2), k2
+    A[..., 3, 0], A[..., 3, 1] = k2, -(k1 + k2)
+    A[..., 2, 2] = A[..., 3, 3] = -c
+    return A
+
+
+def _chain_independent(k1, k2, c):
+    """The same model written out from Newton's law, one point at a time."""
+    M = np.eye(2)
+    K = np.array([[k1 + k2, -k2], [-k2, k1 + k2]])
+    C = c * np.eye(2)
+    Minv = np.linalg.inv(M)
+    return np.block([[np.zeros((2, 2)), np.eye(2)], [-Minv @ K, -Minv @ C]])
+
+
+def test_box_certified_and_holds_inside():
+    box = {"k1": [1.0, 2.0], "k2": [0.5, 1.0], "c": [1.5, 2.5]}
+    cert = certify_linear_box(_chain, box, multi_affine=True)
+    assert cert.certified and len(cert.vertices) == 8 and cert.decay_rate > 0
+    rng = np.random.default_rng(0)
+    P, a = cert.P, cert.decay_rate
+    for _ in range(2000):
+        k1, k2, c = (rng.uniform(*box[k]) for k in ("k1", "k2", "c"))
+        A = _chain_independent(k1, k2, c)
+        assert np.linalg.eigvals(A).real.max() < 0
+        assert np.linalg.eigvalsh(A.T @ P + P @ A + 2 * a * P)[-1] < 0
+
+
+def test_box_without_common_P_is_not_certified():
+    # every vertex stable (k > 0, c > 0), but the damping ratio spans 1e-3 .. 1e2:
+    # no single quadratic Lyapunov function fits both ends
+    box = {"k1": [0.01, 100.0], "k2": [0.0, 0.0], "c": [0.01, 100.0]}
+    assert all(np.linalg.eigvals(A).real.max() < 0
+               for A in _chain({"k1": [0.01, 0.01, 100.0, 100.0], "k2": 0.0,
+                                "c": [0.01, 100.0, 0.01, 100.0]}))
+    cert = certify_linear_box(_chain, box, multi_affine=True)
+    assert not cert.certified and cert.status == "not_certified"
+    assert cert.solver_status == "infeasible"  # the SDP ran: not a vertex test
+
+
+def test_box_requires_multi_affine_and_valid_box():
+    with pytest.raises(InputError) as e:
+        certify_linear_box(_chain, {"k1": [1, 2], "c": [1, 2]}, multi_affine=False,
+                           base={"k2": 1.0})
+    assert e.value.field == "certify" and "not declared multi-affine in k1, c" in str(e.value)
+    with pytest.raises(InputError):
+        certify_linear_box(_chain, {"k1": [2, 1]}, multi_affine=True)
+    with pytest.raises(InputError):
+        certify_linear_box(lambda p: np.zeros((5, 4, 4)), {"k1": [1, 2]}, multi_affine=True)
+
+
+@pytest.mark.parametrize(("A", "b"), [
+    (np.zeros((3, 3, 2)), None), (np.zeros((5, 1, 1)), None), (np.zeros((13, 13)), None),
+    (np.zeros((4, 3, 3)), np.zeros((4, 2))), ("x", None),
+])
+def test_bad_input_raises_input_error(A, b):
+    with pytest.raises(InputError):
+        linear_analysis(A, b)

@@ -255,6 +255,11 @@ def _abscissa(c, H, steps=BISECTION_STEPS, newton=NEWTON_STEPS):
         step = jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
     slack = 1e-12 * (1.0 + jnp.abs(x) + jnp.abs(y))
     conv = (step <= slack) & (x >= lo - slack) & (x <= hi + slack) & jnp.isfinite(x)
+    # Newton may settle on a root inside a wide bracket that is not the rightmost one
+    # (stiff A: the Gershgorin bound is far out): the root is dominant only if the
+    # polynomial shifted just past it is Hurwitz. Otherwise numpy decides (linear_analysis).
+    past = x + 1e-7 * (1.0 + jnp.abs(x) + jnp.abs(y))
+    conv = conv & _hurwitz_sign(_taylor_shift(c, past))[0]
     return x, jnp.abs(y), conv
 
 

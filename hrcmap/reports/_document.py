@@ -710,6 +710,11 @@ def run_document(run_dir: str | Path) -> Document:
                       [[k, str(v)] for k, v in versions.items()])],
         preformatted=ds.attrs.get("config_toml", "(no configuration stored)"))]
     if not full:  # a kind without the coupled model's maps: its stored variables
+        if model.can("linear"):
+            from ._admittance import admittance_sections
+
+            for provider in (admittance_sections,):  # each decides from the run's data
+                sections += provider(run, ds)
         sections += _kind_sections(ds, kind)
         return Document(f"hrcmap report: {run_dir.name}",
                         f"The stored variables of one '{kind}' sweep.", meta, sections)

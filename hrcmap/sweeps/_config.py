@@ -70,7 +70,7 @@ STORE_LIMIT_BYTES = 2 * 10**9
 #: At most this many points on one axis: its coordinates (8 B each) are built in memory.
 MAX_AXIS_POINTS = 10**9
 EXAMPLES = ("zhao2023-fig4", "zhao2023-fig5", "zhao2023-fig8", "jlassi2014-chatter",
-            "jlassi2014-lqr")
+            "jlassi2014-lqr", "admittance-filter")
 
 
 @dataclasses.dataclass(frozen=True)

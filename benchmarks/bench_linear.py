@@ -53,16 +53,18 @@ def random_matrices(n, N, seed=0):
 
 def kernel_rate(A, chunk):
     """Points/s of the jit kernel alone on device arrays (no numpy edge, no fallback)."""
+    chunk = min(chunk, len(A))
     with jax.enable_x64(True):
         blocks = [jnp.asarray(A[i:i + chunk]) for i in range(0, len(A) - chunk + 1, chunk)]
+        b = jnp.zeros(blocks[0].shape[:2])
 
         def run():
             for blk in blocks:
-                out = _linear_jit(blk, None, 1e-10, True, False)
+                out = _linear_jit(blk, b, 1e-10, True, True)
             jax.block_until_ready(out)
 
         t = best_of(run)
-        conv = np.mean(np.asarray(_linear_jit(blocks[0], None, 1e-10, True, False)["converged"]))
+        conv = np.mean(np.asarray(_linear_jit(blocks[0], b, 1e-10, True, True)["converged"]))
     return len(blocks) * chunk / t, conv
 
 
@@ -79,7 +81,7 @@ def main():
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     N = 1 << (16 if args.quick else 18)
-    chunk = 2048
+    chunk = 1 << 14
     print(f"jax {jax.__version__}, devices {jax.devices()}, {N} points, kernel chunk {chunk}")
 
     rng = np.random.default_rng(0)

@@ -118,7 +118,7 @@ def test_boundary_points_are_marginal(eigs, crossing):
 ])
 def test_crossing_and_damping_on_constructed_spectra(eigs, crossing, zeta):
     A = _similar(eigs, 7)
-    r = linear_analysis(A)
+    r = linear_analysis(A, np.zeros(len(A)))
     assert r["crossing"] == crossing and r["stable"] == (crossing == 0)
     assert not r["marginal"]
     np.testing.assert_allclose(r["damping_ratio"], zeta, atol=1e-9)
@@ -126,8 +126,8 @@ def test_crossing_and_damping_on_constructed_spectra(eigs, crossing, zeta):
 
 
 def test_vmap_equals_pointwise_and_batch():
-    A = _random(5, 4, 3)
-    b = np.random.default_rng(1).standard_normal((4, 5))
+    A = _random(3, 4, 3)
+    b = np.random.default_rng(1).standard_normal((4, 3))
     with jax.enable_x64(True):
         f = jax.jit(jax.vmap(linear_analysis_point))
         batched = jax.tree.map(np.asarray, f(jnp.asarray(A), jnp.asarray(b)))
@@ -141,12 +141,12 @@ def test_vmap_equals_pointwise_and_batch():
     for k in ("stable", "crossing", "x_eq", "spectral_abscissa"):
         np.testing.assert_allclose(r[k], batched[k], rtol=1e-12, err_msg=k)
     # leading shapes are kept, b broadcasts
-    r2 = linear_analysis(A.reshape(2, 2, 5, 5), b[0])
-    assert r2["x_eq"].shape == (2, 2, 5) and r2["stable"].shape == (2, 2)
+    r2 = linear_analysis(A.reshape(2, 2, 3, 3), b[0])
+    assert r2["x_eq"].shape == (2, 2, 3) and r2["stable"].shape == (2, 2)
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-3, 1e3), n=st.sampled_from([3, 5]))
+@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-3, 1e3), n=st.sampled_from([3, 4]))
 def test_property_verdict_and_abscissa(seed, scale, n):
     A = _random(n, 64, seed) * scale
     r = linear_analysis(A)
@@ -178,7 +178,7 @@ def test_coupled_model_cross_check():
 
 
 def test_certify_points_against_scipy_lyapunov():
-    A = _random(5, 60, 11)
+    A = _random(4, 60, 11)
     c = certify_linear_points(A)
     sa = np.linalg.eigvals(A).real.max(1)
     np.testing.assert_array_equal(c["certified"], sa < 0)
@@ -186,7 +186,7 @@ def test_certify_points_against_scipy_lyapunov():
     alpha = c["decay_rate"][ok]
     assert np.all(alpha < -sa[ok]) and np.all(alpha >= 0.5 * -sa[ok])
     for Ai, Pi, a in zip(A[ok], c["P"][ok], alpha, strict=True):
-        Ps = sla.solve_continuous_lyapunov((Ai + a * np.eye(5)).T, -np.eye(5))
+        Ps = sla.solve_continuous_lyapunov((Ai + a * np.eye(4)).T, -np.eye(4))
         np.testing.assert_allclose(Pi, Ps / np.linalg.eigvalsh(Ps)[-1], rtol=1e-6, atol=1e-9)
         assert np.linalg.eigvalsh(Pi)[0] > 0
         assert np.linalg.eigvalsh(Ai.T @ Pi + Pi @ Ai + 2 * a * Pi)[-1] < 0

@@ -31,7 +31,10 @@ orders of magnitude slower. Per point:
    start is used when p(lo) < 0 (an odd number of real roots in the bracket). A point
    whose Newton iterate leaves the bracket or has not converged is recomputed with
    ``numpy.linalg.eigvals`` by :func:`linear_analysis` (close to multiple roots; rare).
-   Aberth-Ehrlich on all n roots was measured too: 4x slower for the same accuracy.
+   The Newton root is accepted only if it converged, lies in the bracket and one more
+   Routh test shows no root right of x + 1e-10 |z| (a near tie in the bracket can pull
+   Newton to a root that is not the rightmost). Aberth-Ehrlich iterations on all n roots
+   were measured too: about 4x slower at n = 6 for the same accuracy.
 
 **Tolerance policy (boundary points).** With ``tol`` (default 1e-10, relative):
 
@@ -79,7 +82,7 @@ MIN_STATES, MAX_STATES = 2, 12
 TOL = 1e-10
 CROSSING_STABLE, CROSSING_REAL, CROSSING_COMPLEX, CROSSING_UNDEFINED = 0, 1, 2, -1
 #: Bisection steps of the abscissa bracket and Newton steps after it (bench_linear.py).
-BISECTION_STEPS, NEWTON_STEPS = 16, 4
+BISECTION_STEPS, NEWTON_STEPS = 10, 6
 
 LINEAR_ANALYSIS_VARIABLES = {
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz, to tol)"),
@@ -218,9 +221,11 @@ def _horner_complex(c, x, y):
     return pr, pi, dr, di
 
 
-def _abscissa(c, H, steps=BISECTION_STEPS, newton=NEWTON_STEPS):
+def _abscissa(c, H, steps=None, newton=None):
     """Dominant root (x, y >= 0) of the monic polynomial `c` (the characteristic
     polynomial of H) and whether it is trustworthy (module docstring, step 5)."""
+    steps = BISECTION_STEPS if steps is None else steps
+    newton = NEWTON_STEPS if newton is None else newton
     n = len(c) - 1
     lo = -c[1] / n  # mean real part <= max real part
     d = jnp.diagonal(H, 0, 0, 1)
@@ -253,8 +258,12 @@ def _abscissa(c, H, steps=BISECTION_STEPS, newton=NEWTON_STEPS):
         ux, uy = jnp.where(m > 0, ux, 0.0), jnp.where(m > 0, uy, 0.0)
         x, y = x - ux, y - uy
         step = jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
-    slack = 1e-12 * (1.0 + jnp.abs(x) + jnp.abs(y))
-    conv = (step <= slack) & (x >= lo - slack) & (x <= hi + slack) & jnp.isfinite(x)
+    size = 1.0 + jnp.abs(x) + jnp.abs(y)
+    slack = 1e-12 * size
+    # Newton may have found a root that is not the rightmost (a near tie in the bracket):
+    # accept only if nothing lies right of x + 1e-10 |z| (one more Routh test).
+    right = _hurwitz_sign(_taylor_shift(c, x + 1e-10 * size))[0]
+    conv = (step <= slack) & (x >= lo - slack) & (x <= hi + slack) & jnp.isfinite(x) & right
     return x, jnp.abs(y), conv
 
 
@@ -381,12 +390,26 @@ def linear_analysis_point(A, b=None, tol: float = TOL, abscissa: bool = True) ->
     return _analysis(At, bt, tol, abscissa)
 
 
+#: Points per block inside a kernel call: the working set of one block stays in cache.
+BLOCK = 1024
+
+
 @functools.partial(jax.jit, static_argnums=(2, 3, 4))
 def _linear_jit(A, b, tol, abscissa, has_b):
-    # Points last: every entry is a contiguous array, so each elementwise step is one
-    # vectorised loop.
-    return _analysis(jnp.moveaxis(A, 0, -1), jnp.moveaxis(b, 0, -1) if has_b else None,
-                     tol, abscissa)
+    def block(Ab):
+        A, b = Ab
+        # Points last: every entry is a contiguous array, so each elementwise step is one
+        # vectorised loop.
+        return _analysis(jnp.moveaxis(A, 0, -1), jnp.moveaxis(b, 0, -1) if has_b else None,
+                         tol, abscissa)
+
+    size, n = A.shape[0], A.shape[-1]
+    if size <= BLOCK or size % BLOCK:
+        return block((A, b))
+    nb = size // BLOCK
+    out = jax.lax.map(block, (A.reshape(nb, BLOCK, n, n),
+                              b.reshape(nb, BLOCK, n) if has_b else None))
+    return {k: v.reshape((size,) + v.shape[2:]) for k, v in out.items()}
 
 
 def _check(A, b):
@@ -428,7 +451,7 @@ def _dominant(ev):
 
 @float64
 def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
-                    chunk: int = 1 << 16) -> dict[str, np.ndarray]:
+                    chunk: int = 1 << 14) -> dict[str, np.ndarray]:
     """Batched exact analysis of x' = A x + b (jit, float64) for 2 <= n <= 12 states.
 
     Verdict, boundary and equilibrium as the module docstring defines them; the spectral
@@ -444,7 +467,8 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
       None (b = 0: x_eq = 0 where it exists).
     - `tol`: relative tolerance of the boundary tests (default :data:`TOL` = 1e-10).
     - `abscissa`: also compute ``spectral_abscissa`` and ``damping_ratio`` (default True).
-    - `chunk`: points per kernel call (memory is bounded by it).
+    - `chunk`: points per kernel call (memory is bounded by it; default 16384, in
+      blocks of 1024 that stay in cache).
 
     **Returns:** dict of numpy arrays with A's (broadcast) leading shape, keys as
     :data:`LINEAR_ANALYSIS_VARIABLES` (without the abscissa's when `abscissa` is False);
@@ -453,25 +477,26 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
     **Raises:** :class:`hrcmap.InputError` for a shape that is not (..., n, n) with
     2 <= n <= 12, or a `b` that does not match.
     """
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise InputError("chunk", f"expected a positive integer, got {chunk!r}")
     if not (isinstance(tol, (int, float)) and 0.0 <= tol < 1.0):
         raise InputError("tol", f"expected a number in [0, 1), got {tol!r}")
     A, b, lead = _check(A, b)
     N, n, _ = A.shape
-    bad = ~np.all(np.isfinite(A), axis=(1, 2))
-    if b is not None:
-        bad = bad | ~np.all(np.isfinite(b), axis=1)
+    if b is None:  # one compiled kernel per n, with or without b
+        b = np.zeros((N, n))
+    bad = ~np.all(np.isfinite(A), axis=(1, 2)) | ~np.all(np.isfinite(b), axis=1)
     if bad.any():
         A = np.where(bad[:, None, None], 0.0, A)
-        if b is not None:
-            b = np.where(bad[:, None], 0.0, b)
-    # Power-of-two kernel sizes: a handful of compiled shapes serve every batch size.
-    size = max(64, min(int(chunk), 1 << max(0, N - 1).bit_length()))
+        b = np.where(bad[:, None], 0.0, b)
+    # Two kernel sizes per n (a block, or a whole chunk of blocks): compiled once each.
+    size = min(int(chunk), BLOCK) if N <= BLOCK else int(chunk)
     parts = []
     for lo in range(0, N, size):
         m = min(size, N - lo)
         sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), N - 1)
-        out = _linear_jit(jnp.asarray(A[sel]), None if b is None else jnp.asarray(b[sel]),
-                          float(tol), bool(abscissa), b is not None)
+        out = _linear_jit(jnp.asarray(A[sel]), jnp.asarray(b[sel]), float(tol),
+                          bool(abscissa), True)
         parts.append({k: np.array(v[:m]) for k, v in out.items()})
     res = {k: np.concatenate([q[k] for q in parts]) if len(parts) > 1 else parts[0][k]
            for k in parts[0]}

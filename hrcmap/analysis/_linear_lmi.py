@@ -96,7 +96,7 @@ def certify_linear_points(A, *, backoff: float = 1e-3, rtol: float = RTOL,
         raise InputError("backoff", f"expected a number in (0, 1), got {backoff!r}")
     A, _, lead = _check(A, None)
     N, n, _ = A.shape
-    marginal = linear_analysis(A, tol=tol, abscissa=False)["marginal"]
+    marginal = linear_analysis(A, tol=tol)["marginal"]
     out = {"certified": np.zeros(N, bool),
            "status": np.full(N, STATUS_CODES[NOT_CERTIFIED], np.int8),
            "decay_rate": np.full(N, np.nan), "decay_bound": np.full(N, np.nan),

@@ -140,6 +140,13 @@ def test_vmap_equals_pointwise_and_batch():
     r = linear_analysis(A, b)
     for k in ("stable", "crossing", "x_eq", "spectral_abscissa"):
         np.testing.assert_allclose(r[k], batched[k], rtol=1e-12, err_msg=k)
+    # several chunks (the last one padded) give what one chunk gives
+    Ab, bb = _random(3, 2100, 9), np.random.default_rng(2).standard_normal((2100, 3))
+    whole = linear_analysis(Ab, bb, chunk=1024)
+    for lo in (0, 1000, 2000):
+        part = linear_analysis(Ab[lo:lo + 100], bb[lo:lo + 100])
+        for k, v in part.items():
+            np.testing.assert_array_equal(whole[k][lo:lo + 100], v, err_msg=k)
     # leading shapes are kept, b broadcasts
     r2 = linear_analysis(A.reshape(2, 2, 3, 3), b[0])
     assert r2["x_eq"].shape == (2, 2, 3) and r2["stable"].shape == (2, 2)

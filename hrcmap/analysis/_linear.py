@@ -491,13 +491,17 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
         b = np.where(bad[:, None], 0.0, b)
     # Two kernel sizes per n (a block, or a whole chunk of blocks): compiled once each.
     size = min(int(chunk), BLOCK) if N <= BLOCK else int(chunk)
-    parts = []
+    parts, pending = [], []
     for lo in range(0, N, size):
         m = min(size, N - lo)
         sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), N - 1)
-        out = _linear_jit(jnp.asarray(A[sel]), jnp.asarray(b[sel]), float(tol),
-                          bool(abscissa), True)
-        parts.append({k: np.array(v[:m]) for k, v in out.items()})
+        pending.append((m, _linear_jit(jnp.asarray(A[sel]), jnp.asarray(b[sel]), float(tol),
+                                       bool(abscissa), True)))
+        # Two chunks in flight: the host prepares one while the kernel runs the other,
+        # and memory stays bounded by the chunk size.
+        while pending and (lo + size >= N or len(pending) > 2):
+            m0, out = pending.pop(0)
+            parts.append({k: np.array(v)[:m0] for k, v in out.items()})
     res = {k: np.concatenate([q[k] for q in parts]) if len(parts) > 1 else parts[0][k]
            for k in parts[0]}
     if abscissa:

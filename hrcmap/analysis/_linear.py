@@ -3,9 +3,9 @@
 The generic counterpart of :mod:`hrcmap.analysis._stability` (whose quartic path is
 specialised to the coupled model, design.md 1.3) for model kinds that declare themselves
 linear: A(p) and a constant input b(p). Like the quartic path, everything is elementwise
-arithmetic over a structure of arrays (one array per matrix entry, the points along the
-trailing axis), which XLA fuses into a few loops; batched ``eigvals`` per point is two
-orders of magnitude slower. Per point:
+arithmetic with the points along the trailing axis (A as an (n, n, points) array, in
+blocks of 1024 points that stay in cache), which XLA fuses into a few loops; batched
+``jnp.linalg.eigvals`` per point is far slower on CPU. Per point:
 
 1. **Scaling.** A is divided by the power of two s = 2^round(log2 max |A_ij|) (exact, so
    roots scale by s and signs are unchanged): nothing over- or underflows for n = 12.
@@ -35,6 +35,10 @@ orders of magnitude slower. Per point:
    Routh test shows no root right of x + 1e-10 |z| (a near tie in the bracket can pull
    Newton to a root that is not the rightmost). Aberth-Ehrlich iterations on all n roots
    were measured too: about 4x slower at n = 6 for the same accuracy.
+   ``damping_ratio`` is -Re z / |z| of that dominant root z: in (0, 1) for a stable
+   complex pair, 1 for a real negative root, -1 for a real positive one, NaN at z = 0.
+6. **Equilibrium** x_eq = -A^-1 b from the same Hessenberg form: Givens QR of H (no
+   pivoting needed), back substitution, the reflectors applied back.
 
 **Tolerance policy (boundary points).** With ``tol`` (default 1e-10, relative):
 

@@ -228,3 +228,27 @@ def test_a_kind_defined_in_python_runs_through_the_sweep_api(tmp_path):
                                    -3.0 * (2.0 - np.sqrt(3.0)), rtol=1e-9)
     finally:
         KINDS.pop("test-oscillator")
+
+
+def test_admittance_report_shows_the_filter_map_and_the_coupled_check(tmp_path):
+    from hrcmap.reports._admittance import coupled_mapping_check
+    from hrcmap.sweeps import Run
+
+    cfg = parse_config({
+        "model": {"kind": "admittance", "D_d": 1.0, "K_d": 40.0, "K_Hd": 5.0},
+        "sweep": {"K_HR": {"values": [300.0, 3000.0]},
+                  "M_d": {"start": 0.02, "stop": 20.0, "num": 7, "log": True},
+                  "tau_f": {"values": [0.0, 0.01, 0.03]}}})
+    run_sweep(cfg, tmp_path / "r", progress=False)
+    ds = open_run(tmp_path / "r").load()
+    st = ds["stable"].sel(K_HR=3000.0)
+    assert bool(st.sel(tau_f=0.0).all())  # no filter: every virtual mass is stable here
+    assert not bool(st.sel(tau_f=0.03).isel(M_d=0))  # filter + light mass + stiff hand
+    assert bool(st.sel(tau_f=0.03).isel(M_d=-1))
+    n, agree, diff = coupled_mapping_check(Run.open(tmp_path / "r"))
+    assert (n, agree) == (14, 14) and diff < 1e-9
+    res = CliRunner().invoke(cli, ["report", str(tmp_path / "r"), "--format", "html"])
+    assert res.exit_code == 0, res.output
+    html = (tmp_path / "r" / "report.html").read_text()
+    assert "Force filter and coupled stability" in html
+    assert "14 of 14 verdicts agree" in html and "K_HR = 3000" in html

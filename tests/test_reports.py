@@ -154,42 +154,209 @@ def level_set_midpoints(ds, var, x, y):
 # --------------------------------------------------------------------------- figures
 
 
-def test_stability_map_draws_the_datasets_boundaries(run4):
+#: The paper's human values (Z23 section 4) and hrcmap's K_Rd, as the fig4/fig5 examples.
+PAPER = dict(K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0, K_Rd=10.0)
+
+
+def _abscissa(K_Rp, K_Rf, K_Rd=10.0, K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0):
+    """max Re λ of the coupled model's A (model.md §1), written out here, numpy eigvals."""
+    A = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [-K_Rp - K_Rf * K_HR, -K_Rf * K_HR, -K_Rd, 0.0],
+                  [-K_Hf * K_HR, -K_Hp - K_Hf * K_HR, 0.0, -K_Hd]])
+    return float(np.linalg.eigvals(A).real.max())
+
+
+def _root(g, lo, hi):
+    """Bisection of a sign change of g on [lo, hi] (to 1e-12 of the interval)."""
+    glo = np.sign(g(lo))
+    assert glo != np.sign(g(hi))
+    for _ in range(60):
+        m = (lo + hi) / 2
+        lo, hi = (m, hi) if np.sign(g(m)) == glo else (lo, m)
+    return (lo + hi) / 2
+
+
+def _edge_errors(ds, vertices, x="K_Rp", y="K_Rf"):
+    """For each contour vertex on a grid edge: the distance to the true root of max Re λ
+    on that edge, in units of the edge's length, and the same for the edge's midpoint."""
+    X, Y = ds[x].values, ds[y].values
+    st = ds["stable"].transpose(y, x).values
+    errs, mids = [], []
+    for a, b in vertices:
+        if np.isclose(X, a, atol=1e-9).any() and np.isclose(Y, b, atol=1e-9).any():
+            assert abs(_abscissa(a, b)) < 1e-9  # a grid point on the boundary (the origin)
+            continue
+        if np.isclose(X, a, atol=1e-9).any():
+            i = int(np.argmin(abs(X - a)))
+            j = int(np.searchsorted(Y, b))
+            assert st[j - 1, i] != st[j, i]  # the vertex sits where the verdict changes
+            lo, hi, pt = Y[j - 1], Y[j], b
+            r = _root(lambda t, a=a: _abscissa(a, t), lo, hi)
+        else:
+            j = int(np.argmin(abs(Y - b)))
+            i = int(np.searchsorted(X, a))
+            assert st[j, i - 1] != st[j, i]
+            lo, hi, pt = X[i - 1], X[i], a
+            r = _root(lambda t, b=b: _abscissa(t, b), lo, hi)
+        errs.append(abs(pt - r) / (hi - lo))
+        mids.append(abs((lo + hi) / 2 - r) / (hi - lo))
+    return np.array(errs), np.array(mids)
+
+
+def test_stability_map_draws_the_exact_boundary_sub_grid(run4):
     ds = open_run(run4).load()
     f = stability_figure(ds)
     try:
-        for var, gid in (("stable", "exact_boundary"), ("criterion_stable",
-                                                         "criterion_boundary")):
-            mids = level_set_midpoints(ds, var, "K_Rp", "K_Rf")
-            assert mids and contour_vertices(f.figure, gid) == mids
-        # The colour field is the dataset's boundary class; flutter is where they disagree.
+        # The exact boundary is the level 0 of the continuous max Re λ: each vertex lies
+        # within a fifth of a cell of the true root (numpy eigvals, bisection); the cell
+        # midpoints (a contour of the 0/1 verdict) are 3 times worse on average.
+        v = contour_vertices(f.figure, "exact_boundary")
+        assert len(v) >= 10 and v == f.data["exact_vertices"]
+        errs, mids = _edge_errors(ds, v)
+        assert errs.max() < 0.2 and errs.mean() < 0.1 and mids.mean() > 3 * errs.mean()
+        # The paper's criterion det S = 0 (Z23 eq. 26, closed form, linear in the gains):
+        # its contour is exact.
+        p = PAPER
+        for a, b in contour_vertices(f.figure, "criterion_boundary"):
+            det = (a + b * p["K_HR"]) * (p["K_Hp"] + p["K_Hf"] * p["K_HR"]) \
+                - b * p["K_HR"] * p["K_Hf"] * p["K_HR"]
+            assert abs(det) < 1e-9 * (1 + abs(a) + abs(b)) * 400
+        # The colour field is the dataset's boundary class, with a discrete legend.
         ax = f.figure.axes[0]
+        assert len(f.figure.axes) == 1  # no colour bar
         mesh = [c for c in ax.collections if type(c).__name__ == "QuadMesh"][0]
         b = ds["boundary"].transpose("K_Rf", "K_Rp").values
         np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(b.shape), b)
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert {"exactly stable", "unstable, criterion agrees (det S ≤ 0)",
+                "unstable, paper criterion says stable (det S > 0)"} <= set(labels)
         flutter = ds["criterion_stable"].values & ~ds["stable"].values
         assert flutter.any() and f.data["flutter_fraction"] == pytest.approx(flutter.mean())
         # Mode boundaries: the rays theta = eps, pi/2 - eps, pi/2 from the origin.
         rays = [c for c in ax.collections if c.get_gid() == "mode_boundaries"][0]
-        angles = sorted(np.arctan2(s[1, 0], s[1, 1]) for s in rays.get_segments())
-        np.testing.assert_allclose(angles, [0.1, np.pi / 2 - 0.1, np.pi / 2])
+        for seg, th in zip(rays.get_segments(), [0.1, np.pi / 2 - 0.1, np.pi / 2],
+                           strict=True):
+            ang = np.arctan2(seg[1:, 0], seg[1:, 1])
+            np.testing.assert_allclose(ang, th, atol=1e-12)
+        # Units on both axes; the mode labels do not overlap.
+        assert ax.get_xlabel() == "K_Rp (1/s²)" and ax.get_ylabel() == "K_Rf (m/(N·s²))"
+        pos = [(fx, fy) for _, fx, fy in f.data["mode_labels"]]
+        assert len(pos) == 4
+        assert min(np.hypot(a[0] - b[0], a[1] - b[1]) for k, a in enumerate(pos)
+                   for b in pos[k + 1:]) >= 0.06
     finally:
         f.close()
 
 
-def test_force_map_draws_the_equilibrium_force(run4):
+def test_force_map_log_scale_with_masked_classes(run4):
+    from matplotlib.colors import LogNorm
+
     ds = open_run(run4).load()
     f = force_figure(ds)
     try:
-        mesh = [c for c in f.figure.axes[0].collections if type(c).__name__ == "QuadMesh"][0]
+        ax = f.figure.axes[0]
+        mesh = [c for c in ax.collections if c.get_gid() == "values"][0]
         want = np.abs(ds["force_eq"].transpose("K_Rf", "K_Rp").values)
+        vmin, vmax = f.data["vmin"], f.data["vmax"]
+        pos = want[np.isfinite(want) & (want > 0)]
+        assert vmax == pytest.approx(np.percentile(pos, 99)) and 0 < vmin < vmax
+        assert isinstance(mesh.norm, LogNorm) and (mesh.norm.vmin, mesh.norm.vmax) == (vmin,
+                                                                                      vmax)
         got = np.ma.filled(np.ma.asarray(mesh.get_array()).astype(float), np.nan)
-        np.testing.assert_allclose(got.reshape(want.shape), want, equal_nan=True)
-        # Blank (masked) exactly where there is no stable equilibrium.
-        assert np.array_equal(np.isnan(want), ~ds["eq_exists"].transpose("K_Rf",
-                                                                          "K_Rp").values)
+        np.testing.assert_allclose(got.reshape(want.shape), np.maximum(want, vmin),
+                                   equal_nan=True)
+        # No stable equilibrium: its own colour and legend entry, exactly where eq_exists
+        # is false.
+        over = [c for c in ax.collections if c.get_gid() == "masked_classes"][0]
+        cls = np.ma.getmaskarray(np.ma.asarray(over.get_array())).reshape(want.shape)
+        assert np.array_equal(~cls, ~ds["eq_exists"].transpose("K_Rf", "K_Rp").values)
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert "no stable equilibrium" in labels
+        assert f.figure.axes[1].get_ylabel() == "|F_eq| (N)"  # the colour bar
+        assert f"{vmin:.3g} N to {vmax:.3g} N" in f.caption
     finally:
         f.close()
+
+
+def test_maps_units_legends_and_scales(run4):
+    from matplotlib.colors import TwoSlopeNorm
+
+    from hrcmap.reports._maps import map_data
+
+    ds = open_run(run4).load()
+    for var in ("stable", "boundary", "instability", "mode", "switches", "diverged"):
+        fig, d = map_data(ds, var)
+        try:
+            assert d["colorbar_label"] is None and len(fig.axes) == 1, var  # no colour bar
+            labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+            vals = np.unique(ds[var].values.astype(int))
+            assert len(d["legend"]) == len(vals) and set(d["legend"]) <= set(labels), var
+        finally:
+            plt_close(fig)
+    fig, d = map_data(ds, "spectral_abscissa")
+    try:
+        mesh = [c for c in fig.axes[0].collections if c.get_gid() == "values"][0]
+        assert isinstance(mesh.norm, TwoSlopeNorm) and mesh.norm.vcenter == 0.0
+        assert mesh.cmap.name == "RdBu_r"
+        assert fig.axes[1].get_ylabel() == "max Re λ (1/s)"
+        assert fig.axes[0].get_xlabel() == "K_Rp (1/s²)"
+    finally:
+        plt_close(fig)
+    fig, d = map_data(ds, "force_peak")
+    try:
+        assert fig.axes[1].get_ylabel() == "peak |F| (N)" and d["norm"] == "log"
+        dv = ds["diverged"].transpose("K_Rf", "K_Rp").values
+        if dv.any():  # diverged points are masked in their own colour
+            np.testing.assert_array_equal(d["masks"]["diverged"], dv)
+            assert "diverged" in d["legend"]
+    finally:
+        plt_close(fig)
+    # settling_time: "never settled" is a class of its own, not the run's duration.
+    fig, d = map_data(ds, "settling_time")
+    try:
+        ts = ds["settling_time"].transpose("K_Rf", "K_Rp").values
+        never = np.isfinite(ts) & (ts >= 1.0 - 1e-9)  # duration = 1.0 s in run4
+        assert never.any()
+        np.testing.assert_array_equal(d["masks"]["never settled"], never)
+        assert "never settled (within the run)" in d["legend"]
+        mesh = [c for c in fig.axes[0].collections if c.get_gid() == "values"][0]
+        shown = np.ma.filled(np.ma.asarray(mesh.get_array()).astype(float), np.nan)
+        assert np.all(np.isnan(shown.reshape(ts.shape)[never]))
+        assert fig.axes[1].get_ylabel() == "settling_time (s)"
+    finally:
+        plt_close(fig)
+
+
+def plt_close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def test_log_grid_gets_log_axes(tmp_path):
+    from hrcmap.reports._maps import map_data
+
+    cfg = tomllib.loads(example_text("zhao2023-fig4"))
+    cfg.pop("simulate")
+    cfg["sweep"]["K_Rp"] = {"start": 0.1, "stop": 10.0, "num": 9, "log": True}
+    cfg["sweep"]["K_Rf"]["num"] = 7
+    run = tmp_path / "log"
+    run_sweep(parse_config(cfg), run, progress=False)
+    ds = open_run(run).load()
+    fig, d = map_data(ds, "stable")
+    try:
+        ax = fig.axes[0]
+        assert ax.get_xscale() == "log" and ax.get_yscale() == "linear"
+        # Cells reach the geometric midpoints: the first cell's left edge is
+        # 0.1 / sqrt(ratio).
+        ratio = 100.0 ** (1 / 8)
+        assert ax.get_xlim()[0] == pytest.approx(0.1 / np.sqrt(ratio))
+        # The rays stay exact: each drawn point of a ray satisfies atan2(K_Rp, K_Rf) = θ.
+        rays = [c for c in ax.collections if c.get_gid() == "mode_boundaries"][0]
+        seg = rays.get_segments()[1]
+        np.testing.assert_allclose(np.arctan2(seg[1:, 0], seg[1:, 1]), np.pi / 2 - 0.1)
+    finally:
+        plt_close(fig)
 
 
 def test_theta_figure_marks_criterion_and_exact_limits(run5):
@@ -203,11 +370,14 @@ def test_theta_figure_marks_criterion_and_exact_limits(run5):
                                    equal_nan=True)
         vert = {round(float(ln.get_xdata()[0]), 9) for ln in top.get_lines()
                 if len(set(np.asarray(ln.get_xdata(), float))) == 1}
-        st = ds["stable"].values
-        k = np.nonzero(np.diff(st.astype(int)))[0]
-        exact = (ds.theta_mod.values[k] + ds.theta_mod.values[k + 1]) / 2
+        exact = f.data["theta_exact"]
         assert round(thc, 9) in vert and {round(float(e), 9) for e in exact} <= vert
         assert len(exact) == 1 and exact[0] < thc  # flutter comes first
+        # Sub-grid: within a fifth of a grid step of the true limit (numpy, bisection).
+        true = _root(lambda t: _abscissa(10 * np.sin(t), 10 * np.cos(t)), np.pi / 2, thc)
+        step = float(np.diff(ds.theta_mod.values)[0])
+        assert abs(exact[0] - true) < 0.2 * step
+        assert f.figure.axes[1].get_xlabel() == "theta_mod (rad)"
     finally:
         f.close()
 
@@ -356,9 +526,8 @@ def test_reproduce_zhao2023_quick_end_to_end(tmp_path):
     f4 = by_key["z23_fig4a"].data
     np.testing.assert_array_equal(f4["stable"], ds4["stable"].transpose("K_Rf", "K_Rp"))
     np.testing.assert_array_equal(f4["boundary"], ds4["boundary"].transpose("K_Rf", "K_Rp"))
-    assert f4["exact_vertices"] == level_set_midpoints(ds4, "stable", "K_Rp", "K_Rf")
-    assert f4["criterion_vertices"] == level_set_midpoints(ds4, "criterion_stable", "K_Rp",
-                                                           "K_Rf")
+    errs, _ = _edge_errors(ds4, f4["exact_vertices"])  # sub-grid, numpy oracle
+    assert len(errs) >= 10 and errs.max() < 0.2
     # Fig. 5's exact limit comes before the paper's theta_c (flutter).
     f5 = by_key["z23_fig5"].data
     assert len(f5["theta_exact"]) == 1 and f5["theta_exact"][0] < f5["theta_c"]

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ._maps import _matplotlib, map_figure
+from . import _maps
+from ._maps import _matplotlib, map_data
 
 __all__ = [
     "ReportFigure",
@@ -128,151 +129,33 @@ def _params_text(ds, fixed_extra=()) -> str:
 
 def _contour(ax, X, Y, Z, gid, **kw):
     """Level-0.5 contour of a 0/1 field with a gid; None when the field is constant."""
-    Zf = np.asarray(Z, dtype=float)
-    if not np.isfinite(Zf).any() or np.nanmax(Zf) == np.nanmin(Zf):
-        return None
-    cs = ax.contour(X, Y, Zf, levels=[0.5], **kw)
-    cs.set_gid(gid)
-    return cs
+    return _maps._contour(ax, X, Y, Z, 0.5, gid, **kw)
 
 
-def _eps_of(ds) -> float:
-    from ..sim._params import PARAMETERS
-
-    if "eps" in ds.coords and ds["eps"].size == 1:
-        return float(ds["eps"].values)
-    return float(run_fixed_values(ds).get("eps", PARAMETERS["eps"].default))
+_eps_of = _maps._eps_of
+_edges = _maps.cell_edges
+_vertices = _maps._vertices
 
 
-def _mode_overlay(ax, ds, x, y, handles, plt):
-    """Mode regions: the sectors' rays where the axes are (K_Rp, K_Rf), else cell edges."""
-    if {x, y} == {"K_Rp", "K_Rf"}:
-        eps = _eps_of(ds)
-        xs, ys = ds[x].values, ds[y].values
-        r = 2.0 * math.hypot(np.abs(xs).max() + 1e-12, np.abs(ys).max() + 1e-12)
-        segs = []
-        for th in (eps, math.pi / 2 - eps, math.pi / 2):
-            kp, kf = r * math.sin(th), r * math.cos(th)
-            p = (kp, kf) if x == "K_Rp" else (kf, kp)
-            segs.append([(0.0, 0.0), p])
-        from matplotlib.collections import LineCollection
-
-        lc = LineCollection(segs, colors="0.25", linestyles=":", linewidths=1.0)
-        lc.set_gid("mode_boundaries")
-        ax.add_collection(lc, autolim=False)
-        # Labels at the middle angle of each sector, inside the plotted box.
-        xl, yl = (xs.min(), xs.max()), (ys.min(), ys.max())
-        for mode, (a, b) in {2: (0, eps), 3: (eps, math.pi / 2 - eps),
-                             1: (math.pi / 2 - eps, math.pi / 2),
-                             4: (math.pi / 2, math.pi)}.items():
-            th = (a + b) / 2
-            for frac in (0.8, 0.6, 0.4, 0.25, 0.12):
-                rr = frac * min(_ray_length(th, x, xl, yl), r)
-                kp, kf = rr * math.sin(th), rr * math.cos(th)
-                px, py = (kp, kf) if x == "K_Rp" else (kf, kp)
-                if xl[0] <= px <= xl[1] and yl[0] <= py <= yl[1] and rr > 0:
-                    ax.text(px, py, MODE_LABELS[mode], ha="center", va="center",
-                            fontsize=11, weight="bold", color="0.15")
-                    break
-        handles.append(plt.Line2D([], [], color="0.25", linestyle=":",
-                                  label="mode boundaries (θ = ε, π/2 − ε, π/2)"))
-    elif "mode" in ds:
-        m = np.asarray(ds["mode"].transpose(y, x).values, dtype=float)
-        X, Y = _edges(ds[x].values), _edges(ds[y].values)
-        segs = []
-        for j in range(m.shape[0]):
-            for i in range(m.shape[1] - 1):
-                if m[j, i] != m[j, i + 1]:
-                    segs.append([(X[i + 1], Y[j]), (X[i + 1], Y[j + 1])])
-        for j in range(m.shape[0] - 1):
-            for i in range(m.shape[1]):
-                if m[j, i] != m[j + 1, i]:
-                    segs.append([(X[i], Y[j + 1]), (X[i + 1], Y[j + 1])])
-        if segs:
-            from matplotlib.collections import LineCollection
-
-            lc = LineCollection(segs, colors="0.25", linestyles=":", linewidths=1.0)
-            lc.set_gid("mode_boundaries")
-            ax.add_collection(lc, autolim=False)
-            handles.append(plt.Line2D([], [], color="0.25", linestyle=":",
-                                      label="mode boundaries"))
-        for mode, name in MODE_LABELS.items():
-            jj, ii = np.nonzero(m == mode)
-            if len(ii):
-                k = len(ii) // 2
-                ax.text(ds[x].values[ii[k]], ds[y].values[jj[k]], name, ha="center",
-                        va="center", fontsize=11, weight="bold", color="0.15")
+def _mode_overlay(ax, ds, x, y, handles, plt=None):
+    """Mode regions (:func:`hrcmap.reports._maps.mode_overlay`)."""
+    return _maps.mode_overlay(ax, ds, x, y, handles)
 
 
-def _ray_length(th, x, xl, yl):
-    """Distance from the origin to the box edge along angle th (K_Rp = r sin, K_Rf = r cos)."""
-    dp, df = math.sin(th), math.cos(th)
-    dx, dy = (dp, df) if x == "K_Rp" else (df, dp)
-    best = math.inf
-    for d, (lo, hi) in ((dx, xl), (dy, yl)):
-        if d > 1e-12:
-            best = min(best, hi / d)
-        elif d < -1e-12:
-            best = min(best, lo / d)
-    return best if math.isfinite(best) and best > 0 else 0.0
+def _boundary_overlays(ax, ds, x, y, handles, plt=None, certified=True):
+    """The exact, criterion and certified boundaries
+    (:func:`hrcmap.reports._maps.boundary_overlays`); ``data`` gets each field (shape
+    (ny, nx)) and its contour's vertices (``exact_vertices``, ...)."""
+    return _maps.boundary_overlays(ax, ds, x, y, handles, certified=certified)
 
 
-def _edges(c):
-    c = np.asarray(c, dtype=float)
-    if len(c) == 1:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    mid = (c[1:] + c[:-1]) / 2
-    return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
-
-
-def _vertices(cs) -> set:
-    """The contour's vertices, rounded to 1e-9 (a set of (x, y))."""
-    if cs is None:
-        return set()
-    return {(round(float(a), 9), round(float(b), 9)) for p in cs.get_paths()
-            for a, b in p.vertices}
-
-
-_OVERLAYS = (  # variable, gid, data key of the vertices, style, legend label
-    ("stable", "exact_boundary", "exact_vertices", {"colors": "k", "linewidths": 1.8},
-     "exact stability boundary"),
-    ("criterion_stable", "criterion_boundary", "criterion_vertices",
-     {"colors": "tab:red", "linestyles": "--", "linewidths": 1.6},
-     "paper criterion boundary (det S = 0)"),
-    ("certified", "certified_boundary", "certified_vertices",
-     {"colors": "tab:blue", "linestyles": "-.", "linewidths": 1.6},
-     "certified region boundary (LMI)"),
-)
-
-
-def _boundary_overlays(ax, ds, x, y, handles, plt, certified=True):
-    """Level-0.5 contours of the 0/1 fields; ``data`` gets each field (shape (ny, nx))
-    and its contour's vertices (``exact_vertices``, ...)."""
-    X, Y = ds[x].values, ds[y].values
-    data = {}
-    for var, gid, vkey, style, label in _OVERLAYS:
-        if var not in ds or (var == "certified" and not certified):
-            continue
-        data[var] = _grid(ds, var, x, y)
-        cs = _contour(ax, X, Y, data[var], gid, **style)
-        data[vkey] = _vertices(cs)
-        if cs is not None:
-            handles.append(plt.Line2D([], [], color=style["colors"],
-                                      linestyle=style.get("linestyles", "-"), label=label))
+def _finish_plane(ax, ds, x, y, handles, plt=None, modes: bool = True) -> dict:
+    """Axis labels with units, log scales, limits at the cell edges and the legend
+    (`handles`) below a map over (x, y); with `modes`, first the mode regions."""
+    data = _maps.mode_overlay(ax, ds, x, y, handles) if modes else {}
+    _maps.set_axes(ax, ds, x, y)
+    _maps.legend_below(ax, handles)
     return data
-
-
-def _finish_plane(ax, ds, x, y, handles, plt, modes: bool = True):
-    """Axis labels and the legend (`handles`) below a map over (x, y); with `modes`, first
-    the mode regions (:func:`_mode_overlay`) and axis limits at the grid's extent."""
-    if modes:
-        _mode_overlay(ax, ds, x, y, handles, plt)
-        ax.set_xlim(ds[x].values.min(), ds[x].values.max())
-        ax.set_ylim(ds[y].values.min(), ds[y].values.max())
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12),
-              ncol=2, fontsize=7.5, frameon=False)
 
 
 # ----------------------------------------------------------------------------- maps
@@ -309,18 +192,15 @@ def stability_figure(ds, key: str = "stability_map", title: str | None = None,
     params = _params_text(ds, fixed)
     if len(dims) == 2:
         x, y = dims
-        fig, ax = plt.subplots(figsize=(7, 5.2), constrained_layout=True)
-        from matplotlib.colors import BoundaryNorm, ListedColormap
-
+        fig, ax = plt.subplots(figsize=(7, 5.6), constrained_layout=True)
         b = _grid(ds, "boundary", x, y)
-        ax.pcolormesh(ds[x].values, ds[y].values, np.ma.masked_less(b, 0), shading="auto",
-                      cmap=ListedColormap(_CLASS_COLORS),
-                      norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3))
-        handles = [plt.Rectangle((0, 0), 1, 1, color=c, label=n)
-                   for c, n in zip(_CLASS_COLORS, _CLASS_NAMES, strict=True)]
-        data = _boundary_overlays(ax, ds, x, y, handles, plt)
-        _finish_plane(ax, ds, x, y, handles, plt)
-        data.update(x=ds[x].values, y=ds[y].values, boundary=b)
+        handles: list = []
+        legend = _maps._discrete(ax, ds, "boundary", b, ds[x].values, ds[y].values, handles)
+        data = _boundary_overlays(ax, ds, x, y, handles)
+        data.update(_finish_plane(ax, ds, x, y, handles))
+        data.update(x=ds[x].values, y=ds[y].values, boundary=b, legend=legend["legend"],
+                    stable=_grid(ds, "stable", x, y),
+                    criterion_stable=_grid(ds, "criterion_stable", x, y))
         shape = f"{ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
     elif len(dims) == 1:
         (x,) = dims
@@ -337,14 +217,17 @@ def stability_figure(ds, key: str = "stability_map", title: str | None = None,
         data = {"x": X, "spectral_abscissa": sa, "boundary": b,
                 "stable": np.asarray(ds["stable"].values, dtype=float),
                 "criterion_stable": np.asarray(ds["criterion_stable"].values, dtype=float)}
-        for name, color, style, label in (("stable", "k", "-", "exact boundary"),
-                                          ("criterion_stable", "tab:red", "--",
-                                           "paper criterion boundary")):
-            edges = _crossings(X, data[name])
+        # Sub-grid: where max Re λ and det S cross 0 (linear interpolation).
+        for name, field, color, style, label in (
+                ("stable", "spectral_abscissa", "k", "-", "exact boundary (max Re λ = 0)"),
+                ("criterion_stable", "det_S", "tab:red", "--",
+                 "paper criterion boundary (det S = 0)")):
+            edges = (_maps.zero_crossings(X, np.asarray(ds[field].values, dtype=float))
+                     if field in ds else _crossings(X, data[name]))
             data[f"{name}_edges"] = edges
             for i, e in enumerate(edges):
                 ax.axvline(e, color=color, linestyle=style, label=label if i == 0 else None)
-        ax.set_xlabel(x)
+        _maps.set_axes(ax, ds, x)
         ax.set_ylabel("max Re λ (1/s)")
         ax.legend(fontsize=7.5, loc="best")
         shape = f"{ds.sizes[x]} values of {x}"
@@ -395,32 +278,34 @@ def force_figure(ds, variable: str = "force_eq", key: str = "force_map",
     params = _params_text(ds, fixed)
     if len(dims) == 2:
         x, y = dims
-        fig, ax = plt.subplots(figsize=(7, 5.2), constrained_layout=True)
-        v = np.abs(_grid(ds, variable, x, y))
-        finite = v[np.isfinite(v)]
-        vmax = float(np.percentile(finite, 98)) if finite.size else 1.0
-        mesh = ax.pcolormesh(ds[x].values, ds[y].values, np.ma.masked_invalid(v),
-                             shading="auto", cmap="viridis", vmin=0.0,
-                             vmax=vmax if vmax > 0 else None)
-        fig.colorbar(mesh, ax=ax, label=f"{name} (N)", extend="max")
-        handles: list = []
-        data = _boundary_overlays(ax, ds, x, y, handles, plt, certified=False)
-        _finish_plane(ax, ds, x, y, handles, plt)
-        data.update(x=ds[x].values, y=ds[y].values, value=v, vmax=vmax)
+        fig, data = map_data(ds, variable)
+        ax = fig.axes[0]
+        data["value"] = np.abs(data["value"])
+        vmin, vmax = data["clip"]
+        data["vmin"], data["vmax"] = vmin, vmax
         where = f"a {ds.sizes[x]} × {ds.sizes[y]} grid over ({x}, {y})"
-        clip = f" The colour scale is clipped at the 98th percentile ({vmax:.3g} N)."
+        clip = (f" Log colour scale from {vmin:.3g} N to {vmax:.3g} N (the 1st and 99th "
+                f"percentiles; smaller forces, zero included, take the lowest colour, larger "
+                f"ones the highest).")
+        if "diverged" in data["masks"]:
+            clip += (f" Magenta: diverged in the simulation "
+                     f"({int(data['masks']['diverged'].sum())} points).")
     else:
         (x,) = dims
         fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
         v = np.abs(np.asarray(ds[variable].values, dtype=float))
         ax.plot(ds[x].values, v, color="tab:blue")
-        ax.set_xlabel(x)
+        _maps.set_axes(ax, ds, x)
+        if variable == "force_peak" or np.nanmax(v, initial=0) > 100 * max(
+                np.nanmedian(v[v > 0]) if (v > 0).any() else 1.0, 1e-12):
+            ax.set_yscale("log")
         ax.set_ylabel(f"{name} (N)")
         data = {"x": ds[x].values, "value": v}
         where = f"{ds.sizes[x]} values of {x}"
         clip = ""
     ax.set_title(title, fontsize=10)
-    blank = " Blank where there is no stable equilibrium." if variable == "force_eq" else ""
+    blank = (" Grey where there is no stable equilibrium." if variable == "force_eq"
+             else "")
     caption = (f"{caption_prefix}{name}: {ds[variable].attrs.get('description', variable)}, "
                f"on {where}.{blank}{clip} Parameters: {params}.")
     return ReportFigure(key, title, caption, fig, data)
@@ -437,17 +322,29 @@ def variable_figure(ds, variable: str, key: str | None = None,
     variable's values on the plotted plane.
     """
     ds, dims, fixed = plane(ds)
-    fig = map_figure(ds, variable)
+    fig, data = map_data(ds, variable)
     da = ds[variable]
     desc = da.attrs.get("description", variable)
-    units = da.attrs.get("units", "")
+    units = _maps.unit_text(da.attrs.get("units", ""))
     title = f"{variable}" + (f" ({units})" if units else "")
+    scale = ""
+    if data.get("norm") == "diverging":
+        scale = " Diverging colours centred at 0: red unstable, blue stable."
+    elif data.get("norm") == "log" and data.get("clip"):
+        scale = (f" Log colour scale from {data['clip'][0]:.3g} to {data['clip'][1]:.3g} "
+                 f"(1st and 99th percentiles).")
+    if "never settled" in data.get("masks", {}):
+        scale += (f" Black: never settled within the run "
+                  f"({int(data['masks']['never settled'].sum())} points).")
+    if "diverged" in data.get("masks", {}):
+        scale += f" Magenta: diverged ({int(data['masks']['diverged'].sum())} points)."
     caption = (f"{caption_prefix}{variable}: {desc}; over "
                + " × ".join(f"{d} ({ds.sizes[d]} values)" for d in dims)
-               + ". Solid black: exact stability boundary; dashed red: paper criterion."
+               + "." + scale + " Solid black: exact stability boundary (max Re λ = 0); "
+               "dashed red: paper criterion (det S = 0)."
                + f" Parameters: {_params_text(ds, fixed)}.")
-    return ReportFigure(key or f"map_{variable}", title, caption, fig,
-                        {"value": np.asarray(da.values), "dims": dims})
+    data["value"] = np.asarray(da.values)
+    return ReportFigure(key or f"map_{variable}", title, caption, fig, data)
 
 
 def certified_figure(ds, key: str = "certified_map") -> ReportFigure:
@@ -539,7 +436,10 @@ def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
     a2.plot(th, xH, color="tab:purple", linestyle="--", label="x_H,eq")
     a2.set_ylabel("equilibrium position (m)")
     a2.set_xlabel(f"{x} (rad)")
-    exact = _crossings(th, np.asarray(ds["stable"].values, dtype=float))
+    # Sub-grid: where max Re λ crosses 0 (the 0/1 verdict only gives the cell).
+    exact = (_maps.zero_crossings(th, np.asarray(ds["spectral_abscissa"].values, dtype=float))
+             if "spectral_abscissa" in ds
+             else _crossings(th, np.asarray(ds["stable"].values, dtype=float)))
     eps = _eps_of(ds)
     for ax in (a1, a2):
         for mode, (lo, hi) in {2: (0, eps), 3: (eps, math.pi / 2 - eps),
@@ -552,7 +452,7 @@ def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
                        label=f"paper θ_c = {theta_c:.4f}")
         for i, e in enumerate(exact):
             ax.axvline(e, color="k", linewidth=1.2,
-                       label=f"exact limit θ ≈ {e:.3f} (grid)" if i == 0 else None)
+                       label=f"exact limit θ ≈ {e:.3f} (interpolated)" if i == 0 else None)
         if certified_interval is not None:
             ax.axvspan(*certified_interval, color="tab:blue", alpha=0.12,
                        label="certified θ interval")

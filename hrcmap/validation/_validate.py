@@ -756,10 +756,7 @@ def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0)
 
 # -- outputs ---------------------------------------------------------------------------------
 def _plot(rec: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # no matplotlib.use: never switch a notebook's backend
 
     mj, red = rec["_runs"]["mujoco"], rec["_runs"]["reduced"]
     fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)

@@ -1,10 +1,16 @@
 """The notebooks in notebooks/ run top to bottom (nbclient, kernel ``python3``) on this
 environment's interpreter, and the numbers they print are right: each notebook's key
 results are recomputed here from independent oracles (numpy eigenvalues of the model
-written out anew, closed forms). Their speed belongs to the benchmarks, not here."""
+written out anew, closed forms). Their speed belongs to the benchmarks, not here.
+
+They show their figures: the kernel runs with the user's default matplotlib backend (the
+test suite's ``MPLBACKEND=Agg`` is not passed on), so a figure only reaches the outputs as
+``image/png`` if importing hrcmap leaves the backend alone (issue 12)."""
 
 import math
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -88,11 +94,59 @@ def check_03(text):
     assert re.search(r"hysteresis 0\.00 N: +\d", text)
 
 
-CHECKS = {"01": check_01, "02": check_02, "03": check_03}
+def _stable_fraction(K_Rd, K_Hp=10.0):
+    """Stable fraction of the 101 x 151 grid of notebook 04, numpy eigenvalues."""
+    kp, kf = np.meshgrid(np.linspace(0.0, 10.0, 101), np.linspace(-5.0, 10.0, 151),
+                         indexing="ij")
+    p = dict(PAPER, K_Rd=K_Rd, K_Hp=K_Hp)
+    A = np.zeros(kp.shape + (4, 4))
+    A[..., 0, 2] = A[..., 1, 3] = 1.0
+    A[..., 2, 0] = -kp - kf * p["K_HR"]
+    A[..., 2, 1] = -kf * p["K_HR"]
+    A[..., 2, 2] = -p["K_Rd"]
+    A[..., 3, 0] = -p["K_Hf"] * p["K_HR"]
+    A[..., 3, 1] = -p["K_Hp"] - p["K_Hf"] * p["K_HR"]
+    A[..., 3, 3] = -p["K_Hd"]
+    return float((np.linalg.eigvals(A).real.max(axis=-1) < -1e-9).mean())
 
 
-def test_there_are_three_notebooks():
+def check_04(text):
+    assert re.search(r"analysis of 15251 points: \d+ ms", text), text
+    half_step = 0.0005 + 1e-9
+    assert abs(_number(text, "exactly stable at K_Rd = 10, K_Hp = 10:")
+               - _stable_fraction(10.0)) <= half_step
+    assert abs(_number(text, "stable fraction at K_Rd = 4:") - _stable_fraction(4.0)) \
+        <= half_step
+    assert _stable_fraction(4.0) < _stable_fraction(10.0)  # the slider changes the map
+
+
+CHECKS = {"01": check_01, "02": check_02, "03": check_03, "04": check_04}
+#: Figures (image/png outputs) each notebook must show, at least.
+FIGURES = {"01": 1, "02": 1, "03": 1, "04": 2}
+
+
+def test_there_are_four_notebooks():
     assert [p.name[:2] for p in NOTEBOOKS] == sorted(CHECKS)
+
+
+def test_hrcmap_never_forces_a_matplotlib_backend(tmp_path):
+    # No source file picks a backend...
+    root = Path(__file__).resolve().parent.parent / "hrcmap"
+    for path in root.rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        assert "matplotlib.use(" not in text and "MPLBACKEND" not in text, path
+    # ...and drawing maps and reports keeps the one the user chose.
+    code = ("import matplotlib, numpy as np, xarray as xr\n"
+            "import hrcmap, hrcmap.reports, hrcmap.validation\n"
+            "from hrcmap.reports import map_figure\n"
+            "ds = xr.Dataset({'stable': (('K_Rp', 'K_Rf'), np.eye(3, dtype=bool))},\n"
+            "                coords={'K_Rp': [1.0, 2.0, 3.0], 'K_Rf': [0.0, 1.0, 2.0]})\n"
+            "map_figure(ds, 'stable')\n"
+            "print(matplotlib.get_backend())\n")
+    env = dict(os.environ, MPLBACKEND="svg")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True, cwd=tmp_path)
+    assert out.stdout.strip().lower() == "svg"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -103,10 +157,11 @@ def test_notebook_runs_and_prints_the_right_numbers(path, tmp_path):
     nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.prefix)"))
     client = NotebookClient(nb, timeout=600, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
-    client.execute()
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    client.execute(env=env)
     first = nb.cells[0].outputs[0]["text"].strip()
     assert first == sys.prefix  # the venv's prefix, not the base interpreter's
-    text = []
+    text, figures, widgets = [], 0, 0
     for cell in nb.cells:
         if cell.cell_type != "code":
             continue
@@ -117,6 +172,16 @@ def test_notebook_runs_and_prints_the_right_numbers(path, tmp_path):
                 text.append(out["text"])
             elif "text/plain" in out.get("data", {}):
                 text.append(out["data"]["text/plain"] + "\n")
+            data = out.get("data", {})
+            if "image/png" in data:
+                import base64
+
+                assert base64.b64decode(data["image/png"])[:8] == b"\x89PNG\r\n\x1a\n"
+                figures += 1
+            widgets += "application/vnd.jupyter.widget-view+json" in data
         # Every cell of these notebooks shows something (a print or a value).
         assert cell.get("outputs"), cell.source
+    assert figures >= FIGURES[path.name[:2]], f"{path.name}: {figures} figure(s) shown"
+    if path.name.startswith("04"):
+        assert widgets >= 1  # the sliders
     CHECKS[path.name[:2]]("".join(text))

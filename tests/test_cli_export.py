@@ -190,3 +190,21 @@ def test_compare_bad_input_writes_nothing(runs, tmp_path):
     one_line_error(invoke("compare", runs["a"], runs["b"], "--out", tmp_path / "file"),
                    "--out")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+# --------------------------------------------------------------------------- digits
+
+
+#: A number printed with more digits than it means (0.1177743139445909, 2.1999999999999997).
+LONG_NUMBER = r"\d\.\d{8,}"
+
+
+def test_cli_output_prints_meaningful_digits(runs, tmp_path):
+    import re
+
+    outputs = [invoke("compare", runs["a"], runs["b"], "--out", tmp_path / "c").output,
+               invoke("export", runs["a"], "--out", tmp_path / "e.csv").output,
+               invoke("examples").output,
+               invoke("penducobot", "lqr", "--theta0-deg", "-45.00000000001").output]
+    for text in outputs:
+        assert text and not re.search(LONG_NUMBER, text), text

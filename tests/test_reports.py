@@ -127,6 +127,28 @@ def check_pdf(path, doc, n_pages=None):
     return text
 
 
+def text_page_fill(doc):
+    """How full each text page of the PDF plan is (fraction of a page's text height)."""
+    from hrcmap.reports import _document as doc_mod
+
+    cap = doc_mod._TEXT_TOP - doc_mod._TEXT_BOTTOM
+    return [doc_mod._height(p["lines"]) / cap for p in pdf_plan(doc) if p["kind"] == "text"]
+
+
+def check_css(path):
+    """Tables scroll inside their box and long cells wrap: nothing overflows a narrow
+    (800 px) window."""
+    text = Path(path).read_text(encoding="utf-8")
+    css = text[text.index("<style>"):text.index("</style>")]
+    rules = {sel.strip(): body for sel, body in
+             (r.split("{", 1) for r in css.replace("<style>", "").split("}") if "{" in r)}
+    table = rules["table"].replace(" ", "")
+    assert "display:block" in table and "max-width:100%" in table
+    assert "overflow-x:auto" in table
+    assert "overflow-wrap:anywhere" in rules["th, td"].replace(" ", "")
+    assert "max-width:100%" in rules["img"].replace(" ", "")
+
+
 def contour_vertices(fig, gid):
     ax = fig.axes[0]
     cs = [c for c in ax.collections if c.get_gid() == gid]
@@ -397,8 +419,12 @@ def test_report_html_and_pdf(run4):
                 "map_force_peak"} <= set(keys)
         paths = write_document(doc, run4)
         body = check_html(paths["html"], doc)
+        check_css(paths["html"])
         assert "[sweep.K_Rp]" in body and "jax" in body  # configuration and versions
         text = check_pdf(paths["pdf"], doc)
+        # No near-empty text pages: short sections share a page (the title page, or the
+        # space under a figure).
+        assert min(text_page_fill(doc), default=1.0) >= 0.2
         assert "Cross-checks" in text
         checks = [s for s in doc.sections if s.title == "Cross-checks"][0].tables[0].rows
         necessity = [r for r in checks if r[0].startswith("eigenvalues ⇒ paper")][0]
@@ -542,6 +568,25 @@ def test_reproduce_zhao2023_quick_end_to_end(tmp_path):
     rows = sec8.tables[0].rows
     assert [int(r[1]) for r in rows] == [int(v) for v in ds8["switches"].values]
     assert all(r[1] == r[4] for r in rows)  # trajectories agree with the sweep
+    # Fig. 8 has its force panel, and its text gives the measured peak forces.
+    import xarray as xr
+
+    tr = xr.open_zarr(out / "trajectories" / "fig7_fig8_workspace.zarr",
+                      consolidated=False).load()
+    labels = json.loads(tr.attrs["case_labels"])
+    f8 = by_key["z23_fig8"]
+    assert f8.figure.axes[2].get_ylabel() == "|F| (N)"
+    found = [t for label, t in sec8.paragraphs if label == "hrcmap finds"][0]
+    for T in (0.0, 2.0):
+        peak = float(np.abs(tr.F.values[labels.index(f"T={T:g}")]).max())
+        np.testing.assert_array_equal(f8.data[f"2:T = {T:g} s"],
+                                      np.abs(tr.F.values[labels.index(f"T={T:g}")]))
+        assert f"{peak:.3f} N (T = {T:g} s)" in found
+    # Event labels of the time series never overlap (Fig. 7's chattering has many).
+    for key in ("z23_fig6", "z23_fig9"):
+        ev = [te for te, _ in by_key[key].data.get("event_labels", [])]
+        span = float(np.ptp(by_key[key].data["t"]))
+        assert all(b - a >= 0.06 * span for a, b in zip(ev, ev[1:], strict=False))
     # Stored runs and trajectories are there; another size in the same folder is refused.
     for name in ("fig6_safety", "fig7_fig8_workspace", "fig9_peg"):
         assert (out / "trajectories" / f"{name}.zarr").is_dir()
@@ -563,12 +608,34 @@ def test_reproduce_jlassi2014_quick_end_to_end(tmp_path):
                                             "j14_chatter"]
     check_html(res["html"], doc)
     check_pdf(res["pdf"], doc, n_pages=res["pdf_pages"])
+    assert min(text_page_fill(doc), default=1.0) >= 0.2
     # Fig. 7 plots the generator's own output on the sine push.
     t, F = otg.sine_force(duration=10.0, dt=1e-3)
     ref = otg.simulate(F, 1e-3, otg.OTGParams())
     f7 = doc.figures[0].data
-    np.testing.assert_array_equal(f7["1:V (x)"], ref["velocity"][:, 0])
-    np.testing.assert_array_equal(f7["2:phase"], ref["phase"] + 1)
+    np.testing.assert_array_equal(f7["velocity"], ref["velocity"][:, 0])
+    # Laid out like J14 Fig. 7: force and velocity normalised on one axis.
+    np.testing.assert_allclose(f7["velocity_normalised"],
+                               ref["velocity"][:, 0] / otg.OTGParams().V0)
+    assert np.abs(f7["force_normalised"]).max() == pytest.approx(1.0)
+    # Phases numbered as the CSV of `hrcmap otg simulate` (its phase / phase_name columns).
+    from hrcmap.cli import otg as otg_cli
+
+    group = _cli()
+    group.add_command(otg_cli.command)
+    res = CliRunner().invoke(group, ["otg", "simulate", "--force", "sine", "--duration", "10",
+                                     "--out", str(tmp_path / "otg")], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+
+    csv = pd.read_csv(tmp_path / "otg" / "otg.csv")
+    np.testing.assert_array_equal(f7["phase"], csv["phase"])
+    names = dict(zip(csv["phase"], csv["phase_name"], strict=True))
+    assert all(f7["phase_labels"][k] == f"{k} {n}" for k, n in names.items())
+    ax_phase = doc.figures[0].figure.axes[1]
+    assert [t.get_text() for t in ax_phase.get_yticklabels()] == f7["phase_labels"]
+    for k, n in names.items():
+        assert f"{k} {n}" in doc.figures[0].caption
     # The chatter map is the stored one; more hysteresis never adds spurious changes
     # at the largest noise level of the grid.
     ch = xr.open_zarr(out / "chatter.zarr", consolidated=False).load()

@@ -85,7 +85,7 @@ def lqr_cmd(Q, R, frame, g, theta0_deg, f_O, f_A, as_json):
     if as_json:
         click.echo(json.dumps(out))
         return
-    click.echo(f"frame {d.frame}  g {d.g}  theta0 {theta0_deg} deg  "
+    click.echo(f"frame {d.frame}  g {d.g:.6g}  theta0 {theta0_deg:.6g} deg  "
                f"controllable {d.controllable}")
     for name, k in zip(d.state, d.K, strict=True):
         click.echo(f"  K[{name}] = {k:.6g}")

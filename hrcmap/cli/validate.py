@@ -88,7 +88,8 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
                             render=not no_render, progress=lambda s: click.echo(s, err=True))
     for r in recs:
         red, mj = r["reduced"], r["mujoco"]
-        click.echo(json.dumps({"label": r["label"], "point": r["point"],
+        point = {k: float(f"{v:.6g}") for k, v in r["point"].items()}  # grid values, short
+        click.echo(json.dumps({"label": r["label"], "point": point,
                                "reduced_stable": red["stable"], "mujoco_stable": mj["stable"],
                                "agree": r["agree"]}))
     click.echo(f"{sum(r['agree'] for r in recs)}/{len(recs)} points agree; "

@@ -270,8 +270,7 @@ def pdf_plan(doc: Document) -> list[dict]:
         for t in s.tables:
             text += _table_lines(t)
         if text:
-            pages += [{"kind": "text", "lines": (head if k == 0 else []) + p}
-                      for k, p in enumerate(_paginate(text, cap_full - _height(head)))]
+            _flow(pages, head + text, cap_full, below)
         for k, f in enumerate(s.figures):
             n += 1
             lines = _wrap("label", f"Figure {n}. {f.title}") + _wrap("body", f.caption)
@@ -281,9 +280,30 @@ def pdf_plan(doc: Document) -> list[dict]:
             chunks = _paginate(lines, below)
             pages.append({"kind": "figure", "figure": f, "number": n, "section": head,
                           "lines": chunks[0]})
-            pages += [{"kind": "text", "lines": c} for c in
-                      _paginate([ln for c in chunks[1:] for ln in c], cap_full)]
+            rest = [ln for c in chunks[1:] for ln in c]
+            if rest:
+                _flow(pages, rest, cap_full, below)
     return pages
+
+
+def _flow(pages: list[dict], lines, cap_full: float, below: float) -> None:
+    """Append text `lines` after `pages`, filling the last page first (a text page, or the
+    space under a figure) when at least its first few lines fit, so that a short section
+    never gets a near-empty page of its own."""
+    last = pages[-1] if pages else None
+    room = 0.0
+    if last is not None and last["kind"] in ("title", "text"):
+        room = cap_full - _height(last["lines"]) - _STYLES["gap"][1]
+    elif last is not None and last["kind"] == "figure":
+        room = below - _height(last["lines"]) - _STYLES["gap"][1]
+    if room >= _height(lines[:4]):
+        k, h = 0, 0.0
+        while k < len(lines) and h + _STYLES[lines[k][0]][1] <= room:
+            h += _STYLES[lines[k][0]][1]
+            k += 1
+        last["lines"] = last["lines"] + [("gap", "")] + list(lines[:k])
+        lines = lines[k:]
+    pages += [{"kind": "text", "lines": p} for p in _paginate(lines, cap_full)]
 
 
 def _wrap_mono(text: str) -> list[str]:

@@ -513,11 +513,13 @@ def timeseries_figure(t, panels: list[dict], key: str, title: str, caption: str,
             data[f"{i}:{label}"] = y
         for value, label in panel.get("hlines", ()):
             ax.axhline(value, color="tab:red", linestyle="--", linewidth=1.0, label=label)
-        for te, label in events:
+        for te, _ in events:
             ax.axvline(te, color="0.4", linestyle=":", linewidth=1.0)
-            if i == 0:
+        if i == 0:
+            for te, label in _spaced(events, np.asarray(t)):
                 ax.text(te, 1.0, f" {label}", transform=ax.get_xaxis_transform(),
                         fontsize=7, va="bottom", rotation=0)
+                data.setdefault("event_labels", []).append((float(te), label))
         if panel.get("mode"):
             ax.set_yticks([1, 2, 3, 4], ["I", "II", "III", "IV"])
             ax.set_ylim(0.5, 4.5)
@@ -527,6 +529,18 @@ def timeseries_figure(t, panels: list[dict], key: str, title: str, caption: str,
     axes[-1, 0].set_xlabel("t (s)")
     axes[0, 0].set_title(title, fontsize=10, pad=14 if events else 6)
     return ReportFigure(key, title, caption, fig, data)
+
+
+def _spaced(events, t, frac: float = 0.06):
+    """The events whose labels fit: each at least `frac` of the time span after the last
+    labelled one (a label is about that wide at 7 pt); the rest keep their line only."""
+    span = float(np.ptp(t)) if len(t) > 1 else 1.0
+    out, last = [], -math.inf
+    for te, label in events:
+        if te - last >= frac * span:
+            out.append((te, label))
+            last = te
+    return out
 
 
 def bar_figure(labels, values, key: str, title: str, ylabel: str, caption: str

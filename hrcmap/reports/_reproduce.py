@@ -476,14 +476,37 @@ def _fig8(tr, sweep) -> Section:
     lines_th = [(f"T = {T:g} s", tr.sel(case=k).theta.values,
                  {"linewidth": 1.0} if T else {"color": "0.6", "linewidth": 0.8})
                 for T, k in zip(FIG8_T, cases, strict=True)]
+    lines_F = [(f"T = {T:g} s", np.abs(tr.sel(case=k).F.values),
+                {"linewidth": 1.0} if T else {"color": "0.6", "linewidth": 0.8})
+               for T, k in zip(FIG8_T, cases, strict=True)]
     fig = timeseries_figure(t, [
         {"ylabel": "x_R (m)", "lines": lines_x},
         {"ylabel": "θ_mod (rad)", "lines": lines_th},
+        {"ylabel": "|F| (N)", "lines": lines_F},
     ], key="z23_fig8", title="Fig. 8 — fuzzy switch for several ramp durations T",
         caption=("Scenario fig7_workspace with the fuzzy switch (θ_mod ramps linearly over "
-                 "T_switch, design.md 1.5): robot position (top) and θ_mod (bottom) for T = "
+                 "T_switch, design.md 1.5): robot position (top), θ_mod (middle) and the "
+                 "interaction force |F| (bottom) for T = "
                  + ", ".join(f"{T:g}" for T in FIG8_T) + " s (grey: the hard switch of "
                  "Fig. 7). K_nor = 10, paper human values, K_Rd = 10."))
+    dt_s = float(t[1] - t[0])
+    peaks = {T: float(np.abs(tr.sel(case=k).F.values).max())
+             for T, k in zip(FIG8_T, cases, strict=True)}
+    rates = {T: float(np.abs(np.diff(tr.sel(case=k).F.values)).max() / dt_s)
+             for T, k in zip(FIG8_T, cases, strict=True)}
+    fig.data.update(force_peaks=peaks, force_rates=rates)
+    hard, longest = peaks[FIG8_T[0]], peaks[FIG8_T[-1]]
+    force_text = (" Measured on the trajectories, the peak |F| is "
+                  + ", ".join(f"{peaks[T]:.3f} N (T = {T:g} s)" for T in FIG8_T)
+                  + "; the steepest change of F is "
+                  + ", ".join(f"{rates[T]:.3g} N/s" for T in FIG8_T)
+                  + f" in the same order: the {FIG8_T[-1]:g} s ramp "
+                  + ("lowers" if longest < hard else "does not lower")
+                  + f" the hard switch's peak ({longest:.3f} N against {hard:.3f} N)"
+                  + (" and " if (rates[FIG8_T[-1]] < rates[FIG8_T[0]]) == (longest < hard)
+                     else " but ")
+                  + ("softens" if rates[FIG8_T[-1]] < rates[FIG8_T[0]] else "does not soften")
+                  + " its force jump.")
     rows = []
     sw_tr = {T: int(tr.sel(case=k).switches) for T, k in zip(FIG8_T, cases, strict=True)}
     for T in sweep.T_switch.values:
@@ -502,11 +525,12 @@ def _fig8(tr, sweep) -> Section:
                "monotonically with T")
             + "; a longer ramp is smoother but reaches the new mode later (see θ_mod). The "
             "trajectories' own switch counts (last column) "
-            + ("agree with the sweep's." if same else "differ from the sweep's: check."))
+            + ("agree with the sweep's." if same else "differ from the sweep's: check.")
+            + force_text)
     return Section("Fig. 8: the fuzzy switch", [
         ("The paper (Fig. 8)", "The same workspace scenario with the fuzzy switch: the "
-         "oscillation is smaller; a longer switch duration T gives a smoother but slower "
-         "transition."),
+         "oscillation is smaller and the force no longer jumps at the switch; a longer "
+         "switch duration T gives a smoother but slower transition."),
         ("hrcmap finds", text)], [fig],
         tables=[Table("Fig. 8 sweep (zhao2023-fig8)", ["T_switch (s)", "switches",
                                                       "peak |F| (N)", "settling (s)",
@@ -738,23 +762,19 @@ def _j14_fig7(size) -> Section:
     names = _phase_names()
     tran = [(int(i), int(phase[i - 1]), int(phase[i]))
             for i in np.nonzero(np.diff(phase) != 0)[0] + 1]
-    events = [(t[i], names[b]) for i, _, b in tran]
     v = np.asarray(r["velocity"])[:, 0]
-    fig = timeseries_figure(t, [
-        {"ylabel": "F_h (N)", "lines": [("F_h (x)", F[:, 0])],
-         "hlines": [(prm.f_th_up, f"+f_th = {prm.f_th_up:g} N"),
-                    (-prm.f_th_up, f"−f_th = {-prm.f_th_up:g} N")]},
-        {"ylabel": "velocity (m/s)", "lines": [("V (x)", v)]},
-        {"ylabel": "phase", "lines": [("phase", phase + 1)], "mode": False},
-    ], key="j14_fig7", title="Fig. 7 — generated velocity against the force",
-        events=events,
-        caption=(f"The event-controlled trajectory generator on a sine push (amplitude 10 N, "
-                 f"period 10 s, hrcmap's choice) over {size['duration']:g} s: the force with "
-                 f"the thresholds ±{prm.f_th_up:g} N (top), the generated velocity (middle) "
-                 f"and the phase 1 stop, 2 rise, 3 cruise, 4 fall (bottom); dotted lines mark "
-                 f"the phase changes. ε_r = {prm.eps_r:g} s, ε_f = {prm.eps_f:g} s, V0 = "
-                 f"{prm.V0:g} m/s, dt = {dt:g} s, no hysteresis."))
-    seq = " → ".join(names[b] for _, _, b in tran[:8])
+    fig = _j14_fig7_figure(t, F[:, 0], v, phase, prm)
+    fig.caption = (f"The event-controlled trajectory generator on a sine push (amplitude 10 N, "
+                   f"period 10 s, hrcmap's choice) over {size['duration']:g} s, laid out as "
+                   f"J14 Fig. 7: the force F_h / max |F_h| and the velocity V / V0 overlaid on "
+                   f"one normalised axis, with the thresholds ±f_th = ±{prm.f_th_up:g} N "
+                   f"(normalised) and the phases shaded behind them (top), and the phase "
+                   f"itself (bottom), numbered as otg.PHASES and the phase column of `hrcmap "
+                   f"otg simulate`'s CSV: "
+                   + ", ".join(f"{k} {n}" for k, n in names.items())
+                   + f". ε_r = {prm.eps_r:g} s, ε_f = {prm.eps_f:g} s, V0 = {prm.V0:g} m/s, "
+                   f"dt = {dt:g} s, no hysteresis.")
+    seq = " → ".join(f"{b} {names[b]}" for _, _, b in tran[:8])
     text = (f"{len(tran)} phase changes ({seq}{' …' if len(tran) > 8 else ''}); the speed "
             f"never exceeds V0 = {np.abs(v).max():.3g} m/s and the velocity is continuous "
             f"(largest step {np.abs(np.diff(v)).max():.2e} m/s per sample).")
@@ -763,6 +783,55 @@ def _j14_fig7(size) -> Section:
          "minimum-jerk rise to the cruise speed, a falling crossing a fall to rest; the "
          "velocity stays collinear with the push and smooth."),
         ("hrcmap finds", text)], [fig])
+
+
+#: Phase colours (codes of otg.PHASES: 0 stop, 1 rise, 2 cruise, 3 fall).
+_PHASE_COLORS = ("#eeeeee", "#c6dbef", "#c7e9c0", "#fdd0a2")
+
+
+def _j14_fig7_figure(t, F, v, phase, prm):
+    """J14 Fig. 7's layout: normalised force and velocity overlaid, phases shaded."""
+    from matplotlib.patches import Patch
+
+    from ..sim import otg
+    from ._figures import ReportFigure
+    from ._maps import _matplotlib
+
+    plt = _matplotlib()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True, constrained_layout=True,
+                                 gridspec_kw={"height_ratios": [3, 1]})
+    fmax = float(np.abs(F).max()) or 1.0
+    Fn, Vn = F / fmax, v / prm.V0
+    a1.plot(t, Fn, color="k", linewidth=1.0, label="F_h / max |F_h|")
+    a1.plot(t, Vn, color="tab:blue", linewidth=1.4, label="V / V0")
+    for sgn in (1, -1):
+        a1.axhline(sgn * prm.f_th_up / fmax, color="tab:red", linestyle="--", linewidth=0.8,
+                   label="±f_th / max |F_h|" if sgn > 0 else None)
+    edges = np.flatnonzero(np.diff(phase)) + 1
+    starts, ends = np.r_[0, edges], np.r_[edges, len(phase)]
+    for s0, e0 in zip(starts, ends, strict=True):
+        for ax in (a1, a2):
+            ax.axvspan(t[s0], t[min(e0, len(t) - 1)], color=_PHASE_COLORS[phase[s0]],
+                       linewidth=0, zorder=0)
+    handles = a1.get_legend_handles_labels()[0] + [
+        Patch(color=c, label=f"{k} {n}")
+        for k, (c, n) in enumerate(zip(_PHASE_COLORS, otg.PHASES, strict=True))]
+    a1.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    a1.set_ylabel("normalised")
+    a1.set_ylim(-1.1, 1.1)
+    a2.step(t, phase, where="post", color="k", linewidth=1.0)
+    ticks = list(range(len(otg.PHASES)))
+    a2.set_yticks(ticks, [f"{k} {n}" for k, n in enumerate(otg.PHASES)])
+    a2.set_ylim(-0.5, len(otg.PHASES) - 0.5)
+    a2.set_xlabel("t (s)")
+    a2.set_ylabel("phase")
+    a1.set_title("Fig. 7 — generated velocity against the force (normalised)", fontsize=10)
+    data = {"t": np.asarray(t), "force_normalised": Fn, "velocity_normalised": Vn,
+            "velocity": np.asarray(v), "phase": np.asarray(phase),
+            "phase_labels": [f"{k} {n}" for k, n in enumerate(otg.PHASES)],
+            "phase_bands": [(float(t[s0]), int(phase[s0])) for s0 in starts]}
+    return ReportFigure("j14_fig7", "Fig. 7 — generated velocity against the force", "",
+                        fig, data)
 
 
 def _j14_tracking(size) -> list[Section]:

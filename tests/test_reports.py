@@ -400,6 +400,16 @@ def test_theta_figure_marks_criterion_and_exact_limits(run5):
         step = float(np.diff(ds.theta_mod.values)[0])
         assert abs(exact[0] - true) < 0.2 * step
         assert f.figure.axes[1].get_xlabel() == "theta_mod (rad)"
+        # Mode labels inside their bands, clear of the vertical lines and of each other.
+        bands = {"II": (0, 0.1), "III": (0.1, np.pi / 2 - 0.1), "I": (np.pi / 2 - 0.1,
+                                                                      np.pi / 2),
+                 "IV": (np.pi / 2, np.pi)}
+        pos = dict(f.data["mode_labels"])
+        assert set(pos) == set(bands)
+        for name, x in pos.items():
+            lo, hi = bands[name]
+            assert lo < x < hi and min(abs(x - v) for v in [thc, *exact]) > 0.04, name
+        assert top.get_xlim() == pytest.approx((0.0, np.pi))
     finally:
         f.close()
 

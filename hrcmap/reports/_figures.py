@@ -456,13 +456,28 @@ def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
         if certified_interval is not None:
             ax.axvspan(*certified_interval, color="tab:blue", alpha=0.12,
                        label="certified θ interval")
-    ymax = np.nanmax(F) if np.isfinite(F).any() else 1.0
-    for mode, pos in {2: eps / 2, 3: math.pi / 4, 1: math.pi / 2 - eps / 2,
-                      4: 3 * math.pi / 4}.items():
-        a1.text(pos, 0.92 * ymax, MODE_LABELS[mode], ha="center", fontsize=10,
-                weight="bold")
-    a1.legend(fontsize=7.5, loc="center right")
-    a2.legend(fontsize=7.5, loc="center right")
+    # Mode labels at the top, in axes coordinates, each inside its band and as far as the
+    # band allows from the vertical lines (θ_c, exact limit) so that they do not overlap.
+    import matplotlib.patheffects as pe
+
+    lines_at = [e for e in exact] + ([theta_c] if theta_c is not None else [])
+    labels = []
+    for mode, (lo, hi) in {2: (0, eps), 3: (eps, math.pi / 2 - eps),
+                           1: (math.pi / 2 - eps, math.pi / 2),
+                           4: (math.pi / 2, math.pi)}.items():
+        lo, hi = max(lo, th.min()), min(hi, th.max())
+        if hi <= lo:
+            continue
+        cand = np.linspace(lo, hi, 41)[1:-1]
+        gap = [min(abs(c - v) for v in [*lines_at, lo, hi]) for c in cand]
+        pos = float(cand[int(np.argmax(gap))])
+        a1.text(pos, 0.95, MODE_LABELS[mode], ha="center", va="top", fontsize=10,
+                weight="bold", transform=a1.get_xaxis_transform(),
+                path_effects=[pe.withStroke(linewidth=2.5, foreground="w")])
+        labels.append((MODE_LABELS[mode], pos))
+    a1.set_xlim(th.min(), th.max())  # the swept range, also where |F_eq| is blank
+    a1.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    a2.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     title = title or "Equilibrium against θ_mod"
     a1.set_title(title, fontsize=10)
     kn = run_fixed_values(ds).get("K_nor")
@@ -476,7 +491,7 @@ def theta_figure(ds, key: str = "theta_sweep", title: str | None = None,
                + " solid black: the exact stability limit."
                + f" Parameters: {_params_text(ds, fixed)}.")
     data = {"theta": th, "force": F, "x_R": xR, "x_H": xH, "theta_c": theta_c,
-            "theta_exact": exact}
+            "theta_exact": exact, "mode_labels": labels}
     return ReportFigure(key, title, caption, fig, data)
 
 

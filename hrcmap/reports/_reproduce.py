@@ -905,6 +905,8 @@ def _j14_chatter(size, out_dir: Path) -> Section:
                     coords={"hysteresis": size["hysteresis"], "noise_std": size["noise"]})
     ds["spurious_mean"].attrs.update(units="", description="mean spurious phase changes "
                                      "per run (beyond the clean push's)")
+    ds["hysteresis"].attrs["units"] = "N"  # f_th_up - f_th_down
+    ds["noise_std"].attrs["units"] = "N"
     ds.to_zarr(out_dir / "chatter.zarr", mode="w", consolidated=False)
     fig = map_figure(ds, "spurious_mean")
     caption = (f"Threshold–hysteresis–noise chatter map: mean number of spurious phase "

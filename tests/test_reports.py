@@ -381,6 +381,26 @@ def test_log_grid_gets_log_axes(tmp_path):
         plt_close(fig)
 
 
+def test_one_dimensional_map_units_and_sub_grid_boundary(run5):
+    from hrcmap.reports._maps import map_data
+
+    ds = open_run(run5).load()
+    fig, d = map_data(ds, "spectral_abscissa")
+    try:
+        ax = fig.axes[0]
+        assert ax.get_xlabel() == "theta_mod (rad)" and ax.get_ylabel() == "max Re λ (1/s)"
+        true = _root(lambda t: _abscissa(10 * np.sin(t), 10 * np.cos(t)), np.pi / 2, 2.0)
+        step = float(np.diff(ds.theta_mod.values)[0])
+        (exact,) = d["exact_crossings"]
+        assert abs(exact - true) < 0.2 * step
+        # det S = 0 at the paper's θ_c (Z23 eq. 27): linear interpolation of det S, which
+        # is smooth in θ, lands within 1e-3 of a step.
+        (crit,) = d["criterion_crossings"]
+        assert abs(crit - float(critical_theta(10.0, 10.0, 30.0))) < 1e-2 * step
+    finally:
+        plt_close(fig)
+
+
 def test_theta_figure_marks_criterion_and_exact_limits(run5):
     ds = open_run(run5).load()
     thc = float(critical_theta(10.0, 10.0, 30.0))

@@ -71,7 +71,7 @@ def _key_comment(table: str, key: str) -> str:
     if table == "model" and key == "kind":
         return "model kind of the sweep (default coupled)"
     if table == "model" or table.startswith("certify"):
-        spec = PARAMETERS.get(key)
+        spec = PARAMETERS.get(key) if key not in _OTHER_DOCS else None
         if spec is not None:
             unit = f" [{spec.unit}]" if spec.unit else ""
             return f"{spec.doc}{unit}"

@@ -91,9 +91,9 @@ def unit_text(unit: str) -> str:
 def _coord_unit(ds, dim: str) -> str:
     unit = ds[dim].attrs.get("units") if dim in ds.coords else None
     if unit is None:
-        from ..sim._params import PARAMETERS
+        from ..sim._params import PARAMETERS, POLAR
 
-        spec = PARAMETERS.get(dim)
+        spec = PARAMETERS.get(dim) or POLAR.get(dim)
         unit = spec.unit if spec is not None else ""
     return unit_text(unit)
 

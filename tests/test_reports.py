@@ -38,9 +38,10 @@ def _sweep(example, sets, out):
 
 @pytest.fixture(scope="module")
 def run4(tmp_path_factory):
-    """A reduced zhao2023-fig4 run (11 x 16, 1 s step simulation)."""
+    """A reduced zhao2023-fig4 run (11 x 16, 1 s step simulation; a state beyond 1 m counts
+    as diverged, so that the fast-growing points diverge within the second)."""
     return _sweep("zhao2023-fig4", ["sweep.K_Rp.num=11", "sweep.K_Rf.num=16",
-                                    "simulate.duration=1.0"],
+                                    "simulate.duration=1.0", "diverge_bound=1.0"],
                   tmp_path_factory.mktemp("reports") / "fig4")
 
 
@@ -328,17 +329,23 @@ def test_maps_units_legends_and_scales(run4):
     try:
         assert fig.axes[1].get_ylabel() == "peak |F| (N)" and d["norm"] == "log"
         dv = ds["diverged"].transpose("K_Rf", "K_Rp").values
-        if dv.any():  # diverged points are masked in their own colour
-            np.testing.assert_array_equal(d["masks"]["diverged"], dv)
-            assert "diverged" in d["legend"]
+        assert dv.any() and not dv.all()  # diverged points are masked in their own colour
+        np.testing.assert_array_equal(d["masks"]["diverged"], dv)
+        assert "diverged" in d["legend"]
+        mesh = [c for c in fig.axes[0].collections if c.get_gid() == "values"][0]
+        shown = np.ma.filled(np.ma.asarray(mesh.get_array()).astype(float), np.nan)
+        assert np.all(np.isnan(shown.reshape(dv.shape)[dv]))  # not on the colour scale
+        assert np.all(np.isfinite(shown.reshape(dv.shape)[~dv]))
     finally:
         plt_close(fig)
     # settling_time: "never settled" is a class of its own, not the run's duration.
     fig, d = map_data(ds, "settling_time")
     try:
         ts = ds["settling_time"].transpose("K_Rf", "K_Rp").values
-        never = np.isfinite(ts) & (ts >= 1.0 - 1e-9)  # duration = 1.0 s in run4
-        assert never.any()
+        st = ds["stable"].transpose("K_Rf", "K_Rp").values
+        # duration = 1.0 s in run4; an unstable point that has not diverged never settles.
+        never = np.isfinite(ts) & ((ts >= 1.0 - 1e-9) | ~st)
+        assert never.any() and not never.all()
         np.testing.assert_array_equal(d["masks"]["never settled"], never)
         assert "never settled (within the run)" in d["legend"]
         mesh = [c for c in fig.axes[0].collections if c.get_gid() == "values"][0]

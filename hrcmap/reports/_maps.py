@@ -10,8 +10,8 @@ How a map is drawn (issue 12, "readable figures"):
 - the spectral abscissa uses a diverging colour map centred at 0 (red unstable, blue stable);
 - forces use a log colour scale between stated percentiles, diverged points (and points
   without a stable equilibrium) masked in their own colours;
-- ``settling_time`` shows "never settled" (still moving at the end of the run) as its
-  own class rather than as the run's duration;
+- ``settling_time`` shows "never settled" (still outside its band at the end of the run,
+  or unstable and not diverged) as its own class rather than as the run's duration;
 - the exact boundary is the level 0 of the continuous spectral abscissa (sub-grid, by
   linear interpolation), the paper's criterion boundary the level 0 of det S (Z23 eq. 26),
   the mode boundaries the exact rays θ = ε, π/2 − ε, π/2 (Z23 eqs. 6-14) where the axes are
@@ -433,7 +433,11 @@ def _masks(ds, variable, v):
     if variable == "settling_time":
         dur = _simulate_duration(ds)
         if dur is not None:
+            # Still outside the 2 % band at the last sample, or unstable and not (yet)
+            # diverged: its "settling time" is only how close the run's end came to it.
             never = np.isfinite(v) & (v >= dur * (1 - 1e-9))
+            if "stable" in ds and ds["stable"].dims == ds[variable].dims:
+                never |= np.isfinite(v) & ~np.asarray(ds["stable"].values, dtype=bool)
             masks.append(("never settled", never))
     return masks
 

@@ -344,10 +344,10 @@ def test_maps_units_legends_and_scales(run4):
         ts = ds["settling_time"].transpose("K_Rf", "K_Rp").values
         st = ds["stable"].transpose("K_Rf", "K_Rp").values
         # duration = 1.0 s in run4; an unstable point that has not diverged never settles.
-        never = np.isfinite(ts) & ((ts >= 1.0 - 1e-9) | ~st)
+        never = np.isfinite(ts) & ((ts >= 0.95) | ~st)
         assert never.any() and not never.all()
         np.testing.assert_array_equal(d["masks"]["never settled"], never)
-        assert "never settled (within the run)" in d["legend"]
+        assert "never settled (not by 95% of the run)" in d["legend"]
         mesh = [c for c in fig.axes[0].collections if c.get_gid() == "values"][0]
         shown = np.ma.filled(np.ma.asarray(mesh.get_array()).astype(float), np.nan)
         assert np.all(np.isnan(shown.reshape(ts.shape)[never]))

@@ -334,7 +334,8 @@ def variable_figure(ds, variable: str, key: str | None = None,
         scale = (f" Log colour scale from {data['clip'][0]:.3g} to {data['clip'][1]:.3g} "
                  f"(1st and 99th percentiles).")
     if "never settled" in data.get("masks", {}):
-        scale += (f" Black: never settled within the run "
+        scale += (f" Dark grey: never settled (not by {_maps.NEVER_SETTLED_FRACTION:.0%} of "
+                  f"the run, or unstable without diverging) "
                   f"({int(data['masks']['never settled'].sum())} points).")
     if "diverged" in data.get("masks", {}):
         scale += f" Magenta: diverged ({int(data['masks']['diverged'].sum())} points)."

@@ -59,9 +59,11 @@ _DISCRETE_COLORS = {
     "mode": ("#ffffff", "#fdd49e", "#c7e9c0", "#c6dbef", "#dadaeb"),
     "diverged": ("#cfe8cf", "#e7298a"),
 }
+#: A settling time beyond this fraction of the run's duration counts as "never settled".
+NEVER_SETTLED_FRACTION = 0.95
 #: Colours of the masked classes of continuous maps.
 MASK_COLORS = {"diverged": "#e7298a", "no stable equilibrium": "#bdbdbd",
-               "never settled": "#252525"}
+               "never settled": "#525252"}
 
 
 def _matplotlib():
@@ -433,9 +435,10 @@ def _masks(ds, variable, v):
     if variable == "settling_time":
         dur = _simulate_duration(ds)
         if dur is not None:
-            # Still outside the 2 % band at the last sample, or unstable and not (yet)
-            # diverged: its "settling time" is only how close the run's end came to it.
-            never = np.isfinite(v) & (v >= dur * (1 - 1e-9))
+            # Settled only in the last 5 % of the run (too late to confirm that it stays),
+            # or unstable and not (yet) diverged: the "settling time" then only says how
+            # close the run's end came, since the band is relative to the final value.
+            never = np.isfinite(v) & (v >= NEVER_SETTLED_FRACTION * dur)
             if "stable" in ds and ds["stable"].dims == ds[variable].dims:
                 never |= np.isfinite(v) & ~np.asarray(ds["stable"].values, dtype=bool)
             masks.append(("never settled", never))
@@ -500,7 +503,8 @@ def _continuous(fig, ax, ds, variable, v, X, Y, handles) -> dict:
                                 vmin=-0.5, vmax=len(present) - 0.5)
         overlay.set_gid("masked_classes")
         for n, _ in present:
-            text = n if n != "never settled" else "never settled (within the run)"
+            text = n if n != "never settled" else (
+                f"never settled (not by {NEVER_SETTLED_FRACTION:.0%} of the run)")
             handles.append(Patch(facecolor=MASK_COLORS[n], edgecolor="0.5", label=text))
             legend.append(text)
     info["legend"] = legend

@@ -116,6 +116,14 @@ def test_examples_template_is_the_example_commented(name, tmp_path):
         assert "# human arm stiffness, Z23 eq. 3 [1/s^2]" in text
 
 
+def test_examples_prints_the_template_without_out():
+    res = invoke("examples", "zhao2023-fig5")
+    assert res.exit_code == 0
+    assert tomllib.loads(res.output) == tomllib.loads(example_text("zhao2023-fig5"))
+    assert "# swept: mode angle θ = atan2(K_Rp, K_Rf) [rad]" in res.output
+    assert "K_nor = 10.0                 # gain magnitude" in res.output
+
+
 def test_examples_certificate_template(tmp_path):
     from hrcmap.analysis._lmi_families import example_config
     from hrcmap.analysis._lmi_families import parse_config as parse_cert

@@ -1,4 +1,4 @@
-"""Batched fixed-step simulation of n-state linear models x' = A x + b (docs/model.md §5).
+"""Batched fixed-step simulation of n-state linear models x' = A x + b (docs/model.md §7.5).
 
 The model kinds that declare a linear model (``admittance``, ``linear``) are simulated
 here: the exact integrator holds b over a step and uses the matrix exponential of the

@@ -11,10 +11,13 @@
 ``ur5-light`` (hrcmap's DH model, always available). Asking for the description without
 the extra is one line naming it (exit 2).
 
-RUN_DIR must be a complete sweep run of kind ``coupled`` (other kinds are refused with
-one line). The points' values are the sweep's (scenario and ``[model]`` included). Bad
-input raises :class:`hrcmap.InputError`, which the ``hrcmap`` group prints as one line and
-turns into exit code 2; every check (run, points, output folder) comes before anything is
+RUN_DIR must be a complete sweep run of kind ``coupled`` or ``admittance`` (other kinds
+are refused with one line). An ``admittance`` run is validated with its own law at the
+control rate, on the computed-torque inner loop: ``--controller osc`` (the default) means
+that, ``--controller velocity`` is refused with one line. The points' values are the
+sweep's (scenario and ``[model]`` included). Bad input raises
+:class:`hrcmap.InputError`, which the ``hrcmap`` group prints as one line and turns into
+exit code 2; every check (run, points, output folder) comes before anything is
 created, and every output replaces its file atomically (never written through a link).
 """
 
@@ -37,7 +40,8 @@ __all__ = ["command"]
               help="'auto' or 'NAME=V,NAME=V;NAME=V,...' (every swept parameter, in range).")
 @click.option("--controller", type=click.Choice(["osc", "velocity"]), default="osc",
               show_default=True,
-              help="osc (computed torque, design eq. 2) or velocity (speed control, 1.6).")
+              help="osc (computed torque, design eq. 2) or velocity (speed control, 1.6); "
+                   "an admittance run: its own law on the osc inner loop (velocity refused).")
 @click.option("--rate", default=None,
               help="control rate in Hz (500, 1000); default 1000, 500 for --example.")
 @click.option("--mass-scale", default=1.0, show_default=True, type=float,

@@ -49,6 +49,7 @@ class Admittance(LinearKind):
     description = ("admittance control M_d x'' + D_d x' + K_d (x - x_Rr) = F_f with a "
                    "first-order force filter, coupled to the Z23 hand")
     state_names = ("x_R", "x_H", "v_R", "v_H", "F_f")
+    capabilities = LinearKind.capabilities | {"validation"}
 
     def parameters(self):
         return PARAMS

@@ -41,6 +41,22 @@ hand's grip damping b is in the loop (``SimHand.b_HR``): it chatters at the Nyqu
 frequency when that exceeds 1, although its continuous model
 (:func:`velocity_law_matrices`) is stable. Held axes: u = -20 (x - x_0), rotation 20 e_R.
 
+**(c) Admittance** (:class:`AdmittanceController`, docs/model.md §7.2, the kind
+``admittance``): per admittance axis, on every tick of length h = 1 / rate, the sensor
+force f (as (a): tared, plus the tool's inertia) is filtered by the first-order filter
+tau_f F_f' = f - F_f, discretised exactly for a force held over the tick,
+
+    F_f <- F_f + (1 - exp(-h / tau_f)) (f - F_f)          (tau_f = 0: F_f = f),
+
+and the virtual dynamics M_d x_c'' + D_d x_c' + K_d (x_c - x_Rr) = F_f are integrated
+*exactly* over the tick with that F_f held (a 3x3 matrix exponential computed once). The
+robot tracks the commanded motion with the computed-torque inner loop of (a), only the
+outer law changing: a = a_ff + K_tr (x_c - x) + D_tr (v_c - x'), a_ff the tick's mean
+virtual acceleration (v_c(t + h) - v_c(t)) / h, so that under the zero-order hold the
+tool's velocity at the next tick is the virtual one; the PD terms (2500 1/s^2, 100 1/s)
+only correct the model's and the hold's small errors. f is the force on the robot,
+F = -K_HR (x_R + x_H) (docs/model.md §1). Other axes and the orientation are held as in (a).
+
 **Wrong model.** ``mass_scale`` != 1 builds the controller's model (a) or the gravity
 compensation (b) with every link mass and inertia scaled, so validation is not perfect by
 construction.
@@ -70,6 +86,7 @@ __all__ = [
     "ArmModel",
     "OSCController",
     "VelocityController",
+    "AdmittanceController",
     "velocity_law_matrices",
     "CONTROLLERS",
     "Ur5Rig",
@@ -78,7 +95,7 @@ __all__ = [
     "HOLD_KD",
 ]
 
-CONTROLLERS = ("osc", "velocity")
+CONTROLLERS = ("osc", "velocity", "admittance")
 HOLD_KP, HOLD_KD = 400.0, 40.0
 ROT_KP, ROT_KD = 400.0, 40.0
 VEL_HOLD = 20.0
@@ -231,6 +248,72 @@ class OSCController(_Cartesian):
         return arm.M @ qdd + arm.bias - arm.J_ft.T @ wrench
 
 
+class AdmittanceController(OSCController):
+    """Admittance control on the computed-torque inner loop of :class:`OSCController`
+    (module docstring, (c)); axes not set by :meth:`set_admittance` behave as in
+    :class:`OSCController` (held unless set otherwise).
+
+    **Arguments:** as :class:`OSCController`.
+    """
+
+    kind = "admittance"
+    #: Inner-loop tracking gains (1/s^2, 1/s): critically damped at 50 rad/s.
+    TRACK_KP, TRACK_KD = 2500.0, 100.0
+
+    def __init__(self, x0, R0, **kw):
+        super().__init__(x0, R0, **kw)
+        self.admit = np.zeros(3, dtype=bool)
+        self.x_c = self.x0.copy()     # the virtual (commanded) position, world frame
+        self.v_c = np.zeros(3)
+        self.F_f = np.zeros(3)        # the filtered force
+        self._alpha = np.ones(3)
+        self._phi = [None] * 3
+
+    def set_admittance(self, axis: int, *, M_d, D_d, K_d, tau_f, x_r=0.0, F_f0=0.0):
+        """Make `axis` an admittance axis (docs/model.md §7.2).
+
+        **Arguments:**
+
+        - `axis`: 0, 1 or 2 (world x, y, z).
+        - `M_d` (kg, > 0), `D_d` (N s/m, >= 0), `K_d` (N/m, >= 0): the virtual mass,
+          damping and stiffness; `tau_f` (s, >= 0): the filter's time constant (0: none).
+        - `x_r`: the virtual spring's reference x_Rr as an offset from the home position (m).
+        - `F_f0`: the filter's initial state (N), e.g. the force of an equilibrium start.
+
+        The virtual state starts at the home position, at rest.
+        """
+        M, D, K, tau = (float(v) for v in (M_d, D_d, K_d, tau_f))
+        for name, v, lo in (("M_d", M, 0.0), ("D_d", D, -1e-300), ("K_d", K, -1e-300),
+                            ("tau_f", tau, -1e-300)):
+            if not np.isfinite(v) or v <= lo:
+                raise InputError(name, f"must be {'> 0' if lo == 0 else '>= 0'} and finite, "
+                                       f"got {v}")
+        import scipy.linalg
+
+        h = self.dt
+        # z = (x_c - x_Rr, v_c, F_f) with F_f held over the tick: z(t + h) = Phi z(t).
+        Z = np.array([[0.0, 1.0, 0.0], [-K / M, -D / M, 1.0 / M], [0.0, 0.0, 0.0]])
+        self._phi[axis] = scipy.linalg.expm(Z * h)
+        self._alpha[axis] = -np.expm1(-h / tau) if tau > 0 else 1.0
+        self.set_axis(axis, x_r=x_r, v_r=0.0)
+        self.x_c[axis] = self.x0[axis]
+        self.v_c[axis] = 0.0
+        self.F_f[axis] = float(F_f0)
+        self.admit[axis] = True
+
+    def accel(self, f_ext, t):
+        a = super().accel(f_ext, t)
+        arm = self.arm
+        ref = self.reference(t)
+        for j in np.flatnonzero(self.admit):
+            self.F_f[j] += self._alpha[j] * (f_ext[j] - self.F_f[j])
+            z = self._phi[j] @ np.array([self.x_c[j] - ref[j], self.v_c[j], self.F_f[j]])
+            a[j] = ((z[1] - self.v_c[j]) / self.dt + self.TRACK_KP * (self.x_c[j] - arm.x[j])
+                    + self.TRACK_KD * (self.v_c[j] - arm.xd[j]))
+            self.x_c[j], self.v_c[j] = ref[j] + z[0], z[1]
+        return a
+
+
 class VelocityController(_Cartesian):
     """The speed-control law of the UR5 experiments (Z23 eq. 33; module doc).
 
@@ -290,7 +373,8 @@ class Ur5Rig:
 
     **Arguments:**
 
-    - `controller`: ``"osc"`` or ``"velocity"`` (:mod:`._controllers`).
+    - `controller`: ``"osc"``, ``"velocity"`` or ``"admittance"`` (:mod:`._controllers`;
+      the admittance axes are set with :meth:`AdmittanceController.set_admittance`).
     - `rate`: control rate (Hz), dividing 2000.
     - `mass_scale`: mass error of the controller's model (1: exact).
     - `noise_std`, `bias`, `seed`: sensor noise (N), bias (N) and noise seed.
@@ -318,7 +402,8 @@ class Ur5Rig:
         self.sensor = ForceSensor(self.ids, noise_std=noise_std, bias=bias, seed=seed)
         x0 = self.d.site_xpos[self.ids.tcp_site].copy()
         R0 = self.d.site_xmat[self.ids.tcp_site].reshape(3, 3).copy()
-        cls = OSCController if controller == "osc" else VelocityController
+        cls = {"osc": OSCController, "velocity": VelocityController,
+               "admittance": AdmittanceController}[controller]
         self.ctrl = cls(x0, R0, mass_scale=mass_scale, rate=self.rate, tool_length=tool_length,
                         tool_mass=mjcf.get("tool_mass", 0.05) * mass_scale, robot=robot)
         self.controller = controller
@@ -397,7 +482,7 @@ class Ur5Rig:
                 self.wrench = self.sensor.read(d)
                 self.w_ext = self.sensor.external(self.wrench)
                 self.f_ext = self.w_ext[:3]
-                if self.controller == "osc":
+                if self.controller != "velocity":  # osc, admittance: computed torque
                     tau = ctrl.torque(self.q, self.qd, self.wrench, self.f_ext, self.t)
                     d.ctrl[ids.motors] = tau
                 else:

@@ -123,7 +123,8 @@ TOLERANCES = {
 
 # -- reading a run ----------------------------------------------------------------------
 def load_run(run_dir) -> tuple:
-    """Open a complete ``coupled`` sweep run: ``(xarray.Dataset, SweepConfig)``.
+    """Open a complete sweep run of a kind that can be validated (``coupled``,
+    ``admittance``): ``(xarray.Dataset, SweepConfig)``.
 
     Checks the run (:meth:`hrcmap.sweeps.Run.open`: manifest present,
     readable and complete, ``sweep.zarr`` present), opens ``RUN_DIR/sweep.zarr``
@@ -138,8 +139,9 @@ def load_run(run_dir) -> tuple:
     :class:`hrcmap.sweeps.SweepConfig`.
 
     **Raises:** :class:`InputError` (field ``RUN_DIR``) for a folder that is not a complete
-    run, a stored configuration that does not parse, or a run of another kind than
-    ``coupled`` (the only kind the UR5 validation models).
+    run, a stored configuration that does not parse, or a run of a kind without the
+    ``validation`` capability (the UR5 validation models ``coupled`` and ``admittance``,
+    :mod:`._admittance`).
     """
     from ..sweeps import Run
 
@@ -193,7 +195,8 @@ def point_params(cfg, point: dict) -> tuple[dict, str]:
       swept parameters or other model parameters.
 
     **Returns:** ``(values, environment)``: every model field of
-    :data:`hrcmap.sim._params.MODEL_FIELDS` as a float (scalar `point`) or an array of
+    :data:`hrcmap.sim._params.MODEL_FIELDS` (an ``admittance`` run: every parameter of
+    the kind) as a float (scalar `point`) or an array of
     the point's shape, and ``"none"``, ``"spring"`` or ``"wall"``.
     """
     if not point:
@@ -203,7 +206,10 @@ def point_params(cfg, point: dict) -> tuple[dict, str]:
     flat = {k: np.broadcast_to(a, shape).ravel() for k, a in arrs.items()}
     values = cfg.model.point_values(cfg, flat)
     env = cfg.model.environment(cfg)
-    out = {k: np.asarray(values[k]).reshape(shape) for k in MODEL_FIELDS}
+    from ._admittance import is_admittance
+
+    fields = tuple(cfg.model.parameters()) if is_admittance(cfg.model) else MODEL_FIELDS
+    out = {k: np.asarray(values[k]).reshape(shape) for k in fields}
     if shape == ():
         out = {k: float(v) for k, v in out.items()}
     return out, env
@@ -266,10 +272,14 @@ def parse_points(text: str, ds, cfg=None) -> list[dict]:
     **Raises:** :class:`InputError` (field ``points``, or ``points.NAME`` for a value out
     of its range).
     """
+    from ._admittance import check_admittance_values, is_admittance
+
     cfg = run_config(ds) if cfg is None else cfg
     dims = list(ds["stable"].dims)
     polar = bool(set(POLAR) & (set(dims) | set(cfg.fixed)))
-    allowed = dims + [n for n in MODEL_FIELDS if n not in dims
+    admit = is_admittance(cfg.model)
+    fields = tuple(cfg.model.parameters()) if admit else MODEL_FIELDS
+    allowed = dims + [n for n in fields if n not in dims
                       and not (polar and n in ("K_Rp", "K_Rf"))]
     out = []
     for chunk in [c for c in text.split(";") if c.strip()]:
@@ -292,7 +302,9 @@ def parse_points(text: str, ds, cfg=None) -> list[dict]:
                 raise InputError("points", f"{name}: '{val}' is not a number") from None
             if not math.isfinite(pt[name]):
                 raise InputError("points", f"{name}={val} is not a finite number")
-            if name not in dims:
+            if name not in dims and admit:
+                check_admittance_values({name: pt[name]}, prefix="points")
+            elif name not in dims:
                 validate_values({name: pt[name]}, prefix="points")
             else:
                 c = np.asarray(ds[name].values, dtype=float)
@@ -334,8 +346,13 @@ def pick_points(ds, cfg=None) -> list[tuple[str, dict]]:
     sa = np.asarray(ds["spectral_abscissa"].values, dtype=float)
     boundary = np.asarray(ds["boundary"].values)
     cfg = run_config(ds) if cfg is None else cfg
-    vals, env = point_params(cfg, {d: g for d, g in zip(dims, grids, strict=True)})
-    x_eq = analyze(CoupledParams(**vals), env)["x_R_eq"]
+    from ._admittance import is_admittance
+
+    if is_admittance(cfg.model):  # the kind's own analysis, as the run stored it
+        x_eq = np.asarray(ds["x_R_eq"].values, dtype=float)
+    else:
+        vals, env = point_params(cfg, {d: g for d, g in zip(dims, grids, strict=True)})
+        x_eq = analyze(CoupledParams(**vals), env)["x_R_eq"]
     sampling = [1.0 / max(len(c) - 1, 1) for c in coords]
 
     def dist_to(mask):
@@ -475,7 +492,8 @@ def simulate_reduced(p: CoupledParams, t, x_R0=0.0, x_H0=0.0, environment="none"
 def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
                     environment="none", controller="osc", rate=1000, mass_scale=1.0,
                     noise_std=0.0, bias=0.0, b_HR=0.0, d_vel=0.0, seed=0, attached=True,
-                    bound=BOUND, tool_mass=0.0, robot="ur5-light") -> dict:
+                    bound=BOUND, tool_mass=0.0, robot="ur5-light",
+                    admittance: dict | None = None, torque_stop: float | None = None) -> dict:
     """Run the point on the UR5 in MuJoCo along world x (module docstring).
 
     The robot's coordinate is x_R = x_R0 + (tcp - home) . e_x, its reference x_Rr + v_Rr t
@@ -512,6 +530,13 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     - `tool_mass`: mass of the handle beyond the sensor (kg); default 0.
     - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``
       (:mod:`._ur5_description`).
+    - `admittance`: ``{"M_d", "D_d", "K_d", "tau_f", "F_f0"}`` runs the admittance law
+      (:class:`._controllers.AdmittanceController`) on the x axis instead of eq. 2 (then
+      `controller` is ignored and p's K_Rp, K_Rf, K_Rd, v_Rr are unused; x_Rr is the
+      virtual spring's reference).
+    - `torque_stop`: a fraction of the joint torque limits; a tick whose largest
+      |torque| / limit reaches it ends the run as diverged (the law is no longer realised
+      once the torques saturate). None (default): no such stop.
 
     **Returns:** ``{"t", "x_R", "v_R", "x_H", "F", "f_meas", "tau_max_frac", "diverged",
     "real_time_factor", "mujoco_warnings", "rig"}``; ``F`` is the force applied by the
@@ -519,13 +544,18 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     sampled per control tick; ``mujoco_warnings`` the messages MuJoCo raised during the
     run (:func:`capture_mujoco_warnings`: none goes to ``MUJOCO_LOG.TXT``).
     """
+    if admittance is not None:
+        controller = "admittance"
     rig = Ur5Rig(controller, rate=rate, mass_scale=mass_scale, noise_std=noise_std,
                  bias=bias, seed=seed, mjcf={"tool_mass": tool_mass}, robot=robot)
     g = {k: float(np.asarray(v)) for k, v in p.as_dict().items()}
     ctrl = rig.ctrl
-    ctrl.set_axis(AXIS, K_Rp=g["K_Rp"], K_Rf=g["K_Rf"],
-                  K_Rd=g["K_Rd"] if controller == "osc" else d_vel,
-                  x_r=g["x_Rr"] - x_R0, v_r=g["v_Rr"])
+    if admittance is not None:
+        ctrl.set_admittance(AXIS, x_r=g["x_Rr"] - x_R0, **admittance)
+    else:
+        ctrl.set_axis(AXIS, K_Rp=g["K_Rp"], K_Rf=g["K_Rf"],
+                      K_Rd=g["K_Rd"] if controller == "osc" else d_vel,
+                      x_r=g["x_Rr"] - x_R0, v_r=g["v_Rr"])
     hand = SimHand(p, b_HR=b_HR, x_H0=x_H0, attached=attached)
     x_home = ctrl.x0[AXIS]
     log = {k: [] for k in ("t", "x_R", "v_R", "x_H", "F", "f_meas", "tau")}
@@ -556,7 +586,8 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
         log["F"].append(state["F"])
         log["f_meas"].append(rig.f_ext[AXIS])
         log["tau"].append(float(np.max(np.abs(rig.joint_torque()) / lim)))
-        if abs(x_R - x_R0) > bound:
+        if abs(x_R - x_R0) > bound or (torque_stop is not None
+                                       and log["tau"][-1] >= torque_stop):
             state["diverged"] = True
             return True
         return False
@@ -654,7 +685,10 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     **Arguments:**
 
     - `point`, `fixed`: parameter values (the point's override the fixed ones); names as
-      :data:`hrcmap.sim._params.PARAMETERS`, K_nor/theta_mod accepted.
+      :data:`hrcmap.sim._params.PARAMETERS`, K_nor/theta_mod accepted. ``fixed["kind"] =
+      "admittance"`` validates an admittance point instead (names the kind's parameters;
+      :func:`._admittance.validate_admittance_point`; `controller` must not be
+      ``"velocity"``, `d_vel` is unused).
     - `controller`, `rate`, `mass_scale`, `noise_std`, `bias`, `b_HR`, `d_vel`: the MuJoCo
       set-up (:func:`simulate_mujoco`).
     - `duration`: simulated seconds (default from the reduced model, module docstring).
@@ -668,7 +702,17 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
     """
     check_controller(controller)
     rate = check_rate(rate)
-    p, env = _params(fixed or {}, point)
+    fixed = dict(fixed or {})
+    if fixed.pop("kind", "coupled") == "admittance":
+        from ._admittance import check_admittance_controller, validate_admittance_point
+
+        check_admittance_controller(controller)
+        fixed.pop("environment", None)  # the kind has none
+        return validate_admittance_point({**fixed, **point}, rate=rate, mass_scale=mass_scale,
+                                         noise_std=noise_std, bias=bias, b_HR=b_HR,
+                                         duration=duration, label=label, keep_runs=keep_runs,
+                                         robot=robot)
+    p, env = _params(fixed, point)
     x_R0, x_H0, res = _start(p, env)
     T = _duration(res) if duration is None else float(duration)
     mj = simulate_mujoco(p, T, x_R0=x_R0, x_H0=x_H0, environment=env, controller=controller,
@@ -772,8 +816,9 @@ def _plot(rec: dict, path: Path) -> None:
     ax[1].set_ylabel("F (N)")
     ax[1].set_xlabel("t (s)")
     g = rec["params"]
-    ax[0].set_title(f"{rec['label']}: K_Rp={g['K_Rp']:.3g}, K_Rf={g['K_Rf']:.3g}, "
-                    f"{rec['controller']} {rec['rate']} Hz, agree={rec['agree']}")
+    shown = ("M_d", "K_d") if rec["controller"] == "admittance" else ("K_Rp", "K_Rf")
+    ax[0].set_title(f"{rec['label']}: " + ", ".join(f"{k}={g[k]:.3g}" for k in shown)
+                    + f", {rec['controller']} {rec['rate']} Hz, agree={rec['agree']}")
     fig.tight_layout()
     with atomic_path(path) as tmp:  # never through a link planted at the target
         fig.savefig(tmp, dpi=100)
@@ -893,7 +938,9 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     - `points`: ``"auto"`` (:func:`pick_points`) or the ``NAME=VALUE`` text of
       :func:`parse_points` (records labelled ``"user"``).
     - `controller`: ``"osc"`` or ``"velocity"`` (:func:`simulate_mujoco`); with
-      ``"velocity"`` the summary also holds :func:`velocity_chatter` at `rate`.
+      ``"velocity"`` the summary also holds :func:`velocity_chatter` at `rate`. An
+      ``admittance`` run is validated with its own law on the ``osc`` inner loop
+      (:mod:`._admittance`): ``"osc"`` means that, ``"velocity"`` is refused.
     - `rate`: control rate (Hz), a divisor of 2000.
     - `mass_scale`: link-mass error of the controller's model (1: exact).
     - `noise_std`, `bias`: sensor noise standard deviation and bias (N).
@@ -910,6 +957,11 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     rate = check_rate(rate)
     check_robot(robot)
     ds, cfg = load_run(run_dir)
+    from ._admittance import check_admittance_controller, check_admittance_values, is_admittance
+
+    admit = is_admittance(cfg.model)
+    if admit:
+        check_admittance_controller(controller)
     if points == "auto":
         chosen = pick_points(ds, cfg)
         if not chosen:
@@ -919,7 +971,10 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     runs = []
     for label, pt in chosen:
         vals, env = point_params(cfg, pt)
-        CoupledParams.create(**vals)  # refuse an inadmissible point before writing
+        if admit:
+            check_admittance_values(vals)
+        else:
+            CoupledParams.create(**vals)  # refuse an inadmissible point before writing
         runs.append((label, pt, vals, env))
     out = check_output_dir(out_dir)
     try:
@@ -932,7 +987,8 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
         for i, (label, pt, vals, env) in enumerate(runs):
             if progress:
                 progress(f"point {i + 1}/{len(runs)} ({label}): {pt}")
-            rec = validate_point(vals, {"environment": env}, controller=controller,
+            fixed = {"environment": env, **({"kind": "admittance"} if admit else {})}
+            rec = validate_point(vals, fixed, controller=controller,
                                  rate=rate, mass_scale=mass_scale, noise_std=noise_std,
                                  bias=bias, b_HR=b_HR, label=label, keep_runs=True,
                                  robot=robot)
@@ -944,7 +1000,8 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
             records.append(_json_safe(rec))
         write_text_atomic(out / "validation.json", _dumps(records))
         summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x", "robot": robot,
-                   "controller": controller, "rate": rate, "mass_scale": mass_scale,
+                   "controller": "admittance" if admit else controller, "rate": rate,
+                   "mass_scale": mass_scale,
                    "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
         if controller == "velocity":
             summary["chatter"] = velocity_chatter(rate=rate, robot=robot)

@@ -49,7 +49,8 @@ tau_f F_f' = f - F_f, discretised exactly for a force held over the tick,
     F_f <- F_f + (1 - exp(-h / tau_f)) (f - F_f)          (tau_f = 0: F_f = f),
 
 and the virtual dynamics M_d x_c'' + D_d x_c' + K_d (x_c - x_Rr) = F_f are integrated
-*exactly* over the tick with that F_f held (a 3x3 matrix exponential computed once). The
+*exactly* over the tick together with the filter, f held (the zero-order hold of the
+reading; a 4x4 matrix exponential computed once). The
 robot tracks the commanded motion with the computed-torque inner loop of (a), only the
 outer law changing: a = a_ff + K_tr (x_c - x) + D_tr (v_c - x'), a_ff the tick's mean
 virtual acceleration (v_c(t + h) - v_c(t)) / h, so that under the zero-order hold the
@@ -291,8 +292,15 @@ class AdmittanceController(OSCController):
         import scipy.linalg
 
         h = self.dt
-        # z = (x_c - x_Rr, v_c, F_f) with F_f held over the tick: z(t + h) = Phi z(t).
-        Z = np.array([[0.0, 1.0, 0.0], [-K / M, -D / M, 1.0 / M], [0.0, 0.0, 0.0]])
+        # z = (x_c - x_Rr, v_c, F_f, f) with f held over the tick: z(t + h) = Phi z(t).
+        Z = np.zeros((4, 4))
+        Z[0, 1] = 1.0
+        Z[1, :2] = -K / M, -D / M
+        if tau > 0:
+            Z[1, 2] = 1.0 / M
+            Z[2, 2:] = -1.0 / tau, 1.0 / tau
+        else:  # F_f is f itself
+            Z[1, 3] = 1.0 / M
         self._phi[axis] = scipy.linalg.expm(Z * h)
         self._alpha[axis] = -np.expm1(-h / tau) if tau > 0 else 1.0
         self.set_axis(axis, x_r=x_r, v_r=0.0)
@@ -306,8 +314,9 @@ class AdmittanceController(OSCController):
         arm = self.arm
         ref = self.reference(t)
         for j in np.flatnonzero(self.admit):
-            self.F_f[j] += self._alpha[j] * (f_ext[j] - self.F_f[j])
-            z = self._phi[j] @ np.array([self.x_c[j] - ref[j], self.v_c[j], self.F_f[j]])
+            z = self._phi[j] @ np.array([self.x_c[j] - ref[j], self.v_c[j], self.F_f[j],
+                                         f_ext[j]])
+            self.F_f[j] += self._alpha[j] * (f_ext[j] - self.F_f[j])  # = z[2] (tau_f > 0)
             a[j] = ((z[1] - self.v_c[j]) / self.dt + self.TRACK_KP * (self.x_c[j] - arm.x[j])
                     + self.TRACK_KD * (self.v_c[j] - arm.xd[j]))
             self.x_c[j], self.v_c[j] = ref[j] + z[0], z[1]

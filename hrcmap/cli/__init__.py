@@ -21,7 +21,7 @@ __all__ = ["cli", "main"]
 
 #: Sub-command modules; each defines a click object named ``command``.
 _COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg",
-                    "report", "reproduce", "check"]
+                    "report", "reproduce", "check", "explore"]
 
 
 def _usage_line(exc: click.UsageError) -> str:

@@ -1,0 +1,73 @@
+"""The HTML report (issue 12) renders in headless Chromium with the network blocked and
+issues no request: every script, style and image is inside the one file."""
+
+import base64
+import json
+import tomllib
+
+import pytest
+from browser import chrome, severe_console, wait_for
+from click.testing import CliRunner
+
+from hrcmap.cli import cli
+from hrcmap.sweeps import apply_set, example_text, parse_config, run_sweep
+
+#: URL schemes a self-contained page may load from (itself and its inline data).
+_LOCAL = ("file://", "data:", "blob:", "about:")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """`hrcmap report RUN --format html` of a reduced zhao2023-fig4 run (5 x 6, 0.5 s)."""
+    run = tmp_path_factory.mktemp("report_browser") / "fig4"
+    raw = apply_set(tomllib.loads(example_text("zhao2023-fig4")),
+                    ["sweep.K_Rp.num=5", "sweep.K_Rf.num=6", "simulate.duration=0.5"])
+    run_sweep(parse_config(raw), run, progress=False)
+    res = CliRunner().invoke(cli, ["report", str(run), "--format", "html"],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return run / "report.html"
+
+
+def _requests(perf_log):
+    """URLs of every request the page sent (DevTools Network.requestWillBeSent)."""
+    urls = []
+    for entry in perf_log:
+        msg = json.loads(entry["message"])["message"]
+        if msg["method"] == "Network.requestWillBeSent":
+            urls.append(msg["params"]["request"]["url"])
+    return urls
+
+
+def test_report_html_renders_offline_and_requests_nothing(report, tmp_path):
+    d = chrome(proxy_dead=True)  # any request that leaves the file would fail
+    try:
+        d.get(report.as_uri())
+        wait_for(lambda: d.execute_script(
+            "return document.readyState === 'complete' && [...document.images].every("
+            "(i) => i.complete)"), 60, "the report to load")
+        d.save_screenshot(str(tmp_path / "report.png"))
+        shot = d.execute_cdp_cmd("Page.captureScreenshot", {"format": "png",
+                                                             "captureBeyondViewport": True})
+        (tmp_path / "report_full.png").write_bytes(base64.b64decode(shot["data"]))
+        assert severe_console(d.get_log("browser")) == []
+        urls = _requests(d.get_log("performance"))
+        assert report.as_uri() in urls
+        assert [u for u in urls if not u.startswith(_LOCAL)] == []
+        resources = d.execute_script(
+            "return performance.getEntriesByType('resource').map((e) => e.name)")
+        assert [u for u in resources if not u.startswith(_LOCAL)] == []
+        # It rendered: a title, and every figure decoded to a real image.
+        assert d.execute_script("return document.body.innerText.length") > 500
+        sizes = d.execute_script("return [...document.images].map((i) => i.naturalWidth)")
+        canvases = d.execute_script("return document.querySelectorAll('canvas').length")
+        assert (sizes and min(sizes) > 100) or canvases, (sizes, canvases)
+        # No element points outside the file.
+        refs = d.execute_script(
+            "return [...document.querySelectorAll('[src],[href]')].map("
+            "(e) => e.getAttribute('src') || e.getAttribute('href'))")
+        outside = [r for r in refs if r and not r.startswith(("#", "data:", "blob:"))
+                   and ("//" in r or r.startswith("/"))]
+        assert outside == [], outside
+    finally:
+        d.quit()

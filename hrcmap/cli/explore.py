@@ -22,6 +22,10 @@ def command(run_dir, port, host):
     exact and criterion boundaries and mode regions, hover values, and for a clicked
     point its eigenvalues, simulated response and certificate, with a parameter slider.
     Stops with Ctrl+C."""
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        raise InputError("explore", "needs Bokeh: pip install 'hrcmap[explore]'") from None
     from ..reports._explore import Explorer, check_address, serve
     from ..sweeps import Run
     from ..sweeps._runs import run_lock

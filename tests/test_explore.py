@@ -2,6 +2,7 @@
 independent oracles (numpy eigvals, hrcmap.sim.simulate), the page model for every kind,
 and the command's refusals (one line, exit 2)."""
 
+import contextlib
 import math
 import os
 import re
@@ -48,12 +49,13 @@ def run4(tmp_path_factory):
 # --------------------------------------------------------------------------- the server
 
 
-@pytest.fixture(scope="module")
-def server(run4):
-    """`hrcmap explore RUN --port 0` in a subprocess; yields its URL; stopped by SIGINT."""
+@contextlib.contextmanager
+def _serving(run_dir):
+    """`hrcmap explore RUN --port 0` in a subprocess; yields its URL; stopped by SIGINT,
+    after which it must have exited 0 and freed its port."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH",
                                                                                    "")}
-    proc = subprocess.Popen([sys.executable, "-m", "hrcmap.cli", "explore", str(run4),
+    proc = subprocess.Popen([sys.executable, "-m", "hrcmap.cli", "explore", str(run_dir),
                              "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
     try:
@@ -70,8 +72,15 @@ def server(run4):
             raise
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "stopped" in out
-    with socket.socket() as s:  # the port is free again: the test stopped the server
+    with socket.socket() as s:  # nothing listens there any more: the test stopped it
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # browser's TIME_WAITs
         s.bind(("127.0.0.1", int(m.group(2))))
+
+
+@pytest.fixture(scope="module")
+def server(run4):
+    with _serving(run4) as url:
+        yield url
 
 
 @pytest.fixture(scope="module")
@@ -137,13 +146,26 @@ def _assert_response(driver, want):
     np.testing.assert_allclose(F, want["F"], rtol=1e-12, atol=1e-15)
 
 
-def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
-    d = browser
-    d.get(server)
+def _load(d, url):
+    d.get(url)
     wait_for(lambda: d.execute_script(
         "const doc = window.Bokeh && Bokeh.documents[0];"
         "const m = doc && doc.get_model_by_name('map');"
         "return m && Bokeh.index.find_one(m) && doc.is_idle;"), 60, "the map to render")
+
+
+def _tooltip(d):
+    labels = wait_for(lambda: d.execute_script(
+        DEEP_QUERY + "return found.map((e) => e.textContent.trim());", ".bk-tooltip-row-label"),
+        20, "the hover tooltip")
+    values = d.execute_script(DEEP_QUERY + "return found.map((e) => e.textContent.trim());",
+                              ".bk-tooltip-row-value")
+    return {a.rstrip(": "): b for a, b in zip(labels, values, strict=True)}
+
+
+def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
+    d = browser
+    _load(d, server)
     d.save_screenshot(str(tmp_path / "explore_loaded.png"))
     assert severe_console(d.get_log("browser")) == []
     # Every script came from the server itself (BokehJS served locally, no CDN).
@@ -155,13 +177,8 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
     x, y = float(ds["K_Rp"][i]), float(ds["K_Rf"][j])
     px, py = _screen(d, x, y)
     _pointer(d, px, py)
-    labels = wait_for(lambda: d.execute_script(
-        DEEP_QUERY + "return found.map((e) => e.textContent.trim());", ".bk-tooltip-row-label"),
-        20, "the hover tooltip")
-    values = d.execute_script(DEEP_QUERY + "return found.map((e) => e.textContent.trim());",
-                              ".bk-tooltip-row-value")
+    shown = _tooltip(d)
     d.save_screenshot(str(tmp_path / "explore_hover.png"))
-    shown = {a.rstrip(": "): b for a, b in zip(labels, values, strict=True)}
     assert float(shown["K_Rp"]) == x and math.isclose(float(shown["K_Rf"]), y, rel_tol=1e-6)
     assert set(shown) == {"K_Rp", "K_Rf", *ds.data_vars}
     for name in ds.data_vars:
@@ -292,8 +309,13 @@ def test_linear_kind_point_is_numpys_and_follows_solve_ivp(tmp_path):
     assert doc.get_model_by_name("map") is not None
 
 
-def test_kind_without_linear_model_shows_the_map_only(tmp_path):
-    ex = Explorer(Run.open(_sweep(OTG, [], tmp_path / "otg")))
+@pytest.fixture(scope="module")
+def otg_run(tmp_path_factory):
+    return _sweep(OTG, [], tmp_path_factory.mktemp("explore") / "otg")
+
+
+def test_kind_without_linear_model_shows_the_map_only(otg_run):
+    ex = Explorer(Run.open(otg_run))
     assert not ex.linear and not ex.coupled and ex.y is None
     r = ex.point(1, 0)
     assert r["eigenvalues"] is None and r["response"] is None and r["certificate"] is None
@@ -323,6 +345,30 @@ def test_coupled_overlays_are_the_stored_fields_zero_contours(run4):
     angles = sorted(math.atan2(xs[1], ys[1]) for xs, ys in zip(ov["modes"]["xs"],
                                                                 ov["modes"]["ys"], strict=True))
     np.testing.assert_allclose(angles, [eps, math.pi / 2 - eps, math.pi / 2], atol=1e-12)
+
+
+def test_explore_page_of_a_kind_without_linear_model(otg_run, browser, tmp_path):
+    d = browser
+    ds = Run.open(otg_run).dataset().load()
+    with _serving(otg_run) as url:
+        _load(d, url)
+        px, py = _screen(d, 1.5, 0.0)
+        _pointer(d, px, py)
+        shown = _tooltip(d)
+        assert float(shown["hysteresis"]) == 1.5
+        for name in ds.data_vars:
+            assert math.isclose(float(shown[name]), float(ds[name].values[1]), rel_tol=1e-5,
+                                abs_tol=1e-300), name
+        _pointer(d, px, py, click=True)
+        wait_for(lambda: "no linear model" in " ".join(d.execute_script(
+            DEEP_QUERY + "return found.map((e) => e.textContent);", "table")), 60, "the note")
+        hidden = d.execute_script(
+            "const doc = Bokeh.documents[0];"
+            "return ['eig_plot', 'response_plot', 'force_plot', 'slider'].map("
+            "(n) => doc.get_model_by_name(n).visible);")
+        assert hidden == [False] * 4
+        d.save_screenshot(str(tmp_path / "explore_otg.png"))
+        assert severe_console(d.get_log("browser")) == []
 
 
 # --------------------------------------------------------------------------- refusals

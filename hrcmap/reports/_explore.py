@@ -47,7 +47,7 @@ def _fmt(v) -> str:
         return str(bool(v))
     if isinstance(v, int | np.integer):
         return str(int(v))
-    v = float(v)
+    v = float(v) + 0.0  # no "-0"
     return "NaN" if math.isnan(v) else f"{v:.6g}"
 
 
@@ -188,6 +188,43 @@ class Explorer:
                                          [0.5, 1.5, 2.5, 3.5])
         return out
 
+    def mode_labels(self) -> dict[str, list]:
+        """Where the mode names I-IV go: ``{"x", "y", "text"}`` (coupled kind, 2-D plane):
+        inside each sector at its middle angle on a (K_Rp, K_Rf) plane, else at the middle
+        grid point of each mode's cells."""
+        out = {"x": [], "y": [], "text": []}
+        names = {1: "I", 2: "II", 3: "III", 4: "IV"}
+        if self.y is None or not self.coupled:
+            return out
+        if {self.x, self.y} == {"K_Rp", "K_Rf"}:
+            eps = float(self.base_values(0, 0)["eps"])
+            xl, yl = (self.xs.min(), self.xs.max()), (self.ys.min(), self.ys.max())
+            sectors = {2: (0, eps), 3: (eps, math.pi / 2 - eps), 1: (math.pi / 2 - eps,
+                                                                     math.pi / 2),
+                       4: (math.pi / 2, math.pi)}
+            for mode, (a, b) in sectors.items():
+                th = (a + b) / 2
+                mx, my = 0.05 * (xl[1] - xl[0]), 0.05 * (yl[1] - yl[0])
+                for frac in (0.7, 0.5, 0.4, 0.3, 0.2, 0.1):  # the first point well inside
+                    r = frac * math.hypot(max(map(abs, xl)), max(map(abs, yl)))
+                    kp, kf = r * math.sin(th), r * math.cos(th)
+                    px, py = (kp, kf) if self.x == "K_Rp" else (kf, kp)
+                    if xl[0] + mx <= px <= xl[1] - mx and yl[0] + my <= py <= yl[1] - my:
+                        out["x"].append(px)
+                        out["y"].append(py)
+                        out["text"].append(names[mode])
+                        break
+        elif "mode" in self.variables:
+            m = self.variables["mode"]
+            for mode, name in names.items():
+                jj, ii = np.nonzero(m == mode)
+                if len(ii):
+                    k = len(ii) // 2
+                    out["x"].append(float(self.xs[ii[k]]))
+                    out["y"].append(float(self.ys[jj[k]]))
+                    out["text"].append(name)
+        return out
+
     def _contour(self, z: np.ndarray, levels) -> dict[str, list]:
         import contourpy
 
@@ -224,8 +261,10 @@ class Explorer:
 
     def slider_parameters(self) -> list[str]:
         """The parameters the slider may move: the kind's, less the other spelling of the
-        robot gains (K_nor/theta_mod or K_Rp/K_Rf, whichever the run does not use)."""
-        names = list(self.kind.parameters())
+        robot gains (K_nor/theta_mod or K_Rp/K_Rf, whichever the run does not use) and
+        the integer ones."""
+        # Flags and counts (integer parameters, e.g. a rule's on/off) are not slid.
+        names = [n for n, spec in self.kind.parameters().items() if not spec.integer]
         given = set(self.cfg.axes) | set(self.cfg.fixed)
         drop = {"K_Rp", "K_Rf"} if {"K_nor", "theta_mod"} & given else {"K_nor", "theta_mod"}
         return [n for n in names if n not in drop]
@@ -270,6 +309,9 @@ class Explorer:
             p = CoupledParams(**{k: values[k] for k in MODEL_FIELDS})
             A = system_matrices(p, self.environment)[0]
             out["response"], out["scenario"] = self._coupled_response(values)
+            if self.cfg.simulate is not None and self.kind.scenario(self.cfg).switched:
+                out["notes"].append("eigenvalues and certificate are of the point's own gains; "
+                                    "the switched scenario moves them over time")
         elif self.linear:
             A, b, x0, states = self._linear_matrices(values)
             if A is not None and self.cfg.simulate is not None:
@@ -440,6 +482,11 @@ def make_document(doc, ex: Explorer) -> None:
     if fig.legend:
         fig.legend.label_text_font_size = "9pt"
         fig.add_layout(fig.legend[0], "below")  # off the map, which it would hide
+    labels = ex.mode_labels()
+    if labels["text"]:
+        fig.text("x", "y", text="text", source=ColumnDataSource(labels, name="mode_labels"),
+                 text_align="center", text_baseline="middle", text_font_style="bold",
+                 text_font_size="13pt", text_color="#222222")
     sel = ColumnDataSource({"x": [], "y": []}, name="selected")
     fig.scatter("x", "y", source=sel, size=14, fill_color=None, line_color="white",
                 line_width=3)
@@ -463,6 +510,7 @@ def make_document(doc, ex: Explorer) -> None:
                   y_range=Range1d(-1, 1))
     ffig.line("t", "F", source=force, line_width=2, color="#9467bd")
     ffig.visible = ex.coupled
+    efig.visible = rfig.visible = ex.coupled or ex.linear  # what the kind can show
 
     info = Div(name="info", width=420, text=_intro(ex))
     variable = Select(name="variable", title="variable", value=var0,
@@ -537,6 +585,7 @@ def make_document(doc, ex: Explorer) -> None:
         _bar_ticks(bar, kind, FixedTicker)
         fig.title.text = new
 
+    parameter.visible = slider.visible = ex.coupled or ex.linear
     fig.on_event(Tap, on_tap)
     slider.on_change("value_throttled", on_slider)
     parameter.on_change("value", on_parameter)

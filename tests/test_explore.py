@@ -154,6 +154,12 @@ def _load(d, url):
         "return m && Bokeh.index.find_one(m) && doc.is_idle;"), 60, "the map to render")
 
 
+def _info(d):
+    """The text of the page's info table (the clicked point's results)."""
+    return " ".join(d.execute_script(DEEP_QUERY + "return found.map((e) => e.textContent);",
+                                     "table"))
+
+
 def _tooltip(d):
     labels = wait_for(lambda: d.execute_script(
         DEEP_QUERY + "return found.map((e) => e.textContent.trim());", ".bk-tooltip-row-label"),
@@ -191,7 +197,8 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
             assert math.isclose(float(shown[name]), float(v), rel_tol=1e-5, abs_tol=1e-300), name
 
     _pointer(d, px, py, click=True)
-    wait_for(lambda: len(_js_source(d, "eigs", "re")[0]) == 4, 120, "the eigenvalues")
+    # The info table is the last thing a click updates (patches arrive in order).
+    wait_for(lambda: "certificate" in _info(d), 120, "the clicked point's results")
     want_eig, want_resp = _oracle(run4, {"K_Rp": x, "K_Rf": y})
     re_, im_ = _js_source(d, "eigs", "re", "im")
     _assert_eigs(re_, im_, want_eig)
@@ -200,8 +207,7 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
     printed = [complex(s.replace(" ", "")) for s in text]
     _assert_eigs(np.real(printed), np.imag(printed), want_eig)
     _assert_response(d, want_resp)
-    info = " ".join(d.execute_script(DEEP_QUERY + "return found.map((e) => e.textContent);",
-                                     "table"))
+    info = _info(d)
     assert "certified" in info and "decay rate" in info and "P" in info
     d.save_screenshot(str(tmp_path / "explore_clicked.png"))
 
@@ -210,10 +216,13 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
     before = (re_, im_)
     handle = d.execute_script(DEEP_QUERY + "return found;", ".noUi-handle")[0]
     ActionChains(d).click_and_hold(handle).move_by_offset(60, 0).release().perform()
-    wait_for(lambda: _js_source(d, "eigs", "re", "im") != before, 60, "the eigenvalues to move")
-    k_hp = d.execute_script("return Bokeh.documents[0].get_model_by_name('slider')"
-                            ".value_throttled")
+    number = r"(-?\d+(?:\.\d*)?(?:e[-+]?\d+)?)"
+    moved = wait_for(lambda: re.search(r"K_Hp = " + number, _info(d)), 120, "the move")
+    k_hp = float(moved.group(1))
+    assert k_hp == d.execute_script("return Bokeh.documents[0].get_model_by_name('slider')"
+                                    ".value_throttled")
     assert k_hp > 10.0  # moved right from the paper's K_Hp = 10
+    assert _js_source(d, "eigs", "re", "im") != before
     want_eig, want_resp = _oracle(run4, {"K_Rp": x, "K_Rf": y}, {"K_Hp": k_hp})
     _assert_eigs(*_js_source(d, "eigs", "re", "im"), want_eig)
     _assert_response(d, want_resp)

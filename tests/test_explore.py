@@ -411,3 +411,28 @@ def test_explore_refuses_missing_incomplete_busy_and_bad_host(run4, tmp_path):
     _one_line(_invoke(run4, "--host", "192.0.2.1"), "--host")  # TEST-NET-1: not this machine
     _one_line(_invoke(run4, "--port", "70000"), "--port")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "partial"]
+
+
+def test_third_dimension_is_held_and_analysis_only_run_uses_the_default_step(tmp_path):
+    raw = tomllib.loads(example_text("zhao2023-fig4"))
+    raw.pop("simulate")
+    raw["model"].pop("K_Rd")
+    raw["sweep"] = {"K_Rp": {"start": 0.0, "stop": 10.0, "num": 4},
+                    "K_Rf": {"start": 1.0, "stop": 100.0, "num": 3, "log": True},
+                    "K_Rd": {"values": [5.0, 20.0]}}  # the plane is the first two
+    run_sweep(parse_config(raw), tmp_path / "run", progress=False)
+    ex = Explorer(Run.open(tmp_path / "run"))
+    assert (ex.x, ex.y, ex.held) == ("K_Rp", "K_Rf", {"K_Rd": 5.0})
+    assert ex.ylog and not ex.xlog
+    cells = ex.cells()  # log axis: cell edges are geometric midpoints
+    np.testing.assert_allclose(cells["top"][::4][:2], [10**0.5, 10**1.5], rtol=1e-12)
+    r = ex.point(2, 1)
+    want = dict(Run.open(tmp_path / "run").cfg.fixed, K_Rp=ex.xs[2], K_Rf=10.0, K_Rd=5.0)
+    A = system_matrices(CoupledParams.create(**want), "none")[0]
+    np.testing.assert_allclose(np.sort_complex(r["eigenvalues"]),
+                               np.sort_complex(np.linalg.eigvals(A)), atol=1e-9)
+    assert r["stored"]["stable"] == ex.variables["stable"][1, 2]
+    _, traj = simulate(CoupledParams.create(**want), duration=10.0, dt=1e-3, trajectory=True)
+    np.testing.assert_allclose(r["response"]["F"], np.asarray(traj["F"]).reshape(-1),
+                               rtol=1e-12, atol=1e-15)
+    assert "default step" in r["scenario"]

@@ -20,6 +20,7 @@ from browser import DEEP_QUERY, chrome, severe_console, wait_for
 from click.testing import CliRunner
 from selenium.webdriver import ActionChains
 from selenium.webdriver.common.actions.action_builder import ActionBuilder
+from selenium.webdriver.support.ui import Select
 
 from hrcmap.cli import cli
 from hrcmap.reports._explore import Explorer, make_document
@@ -227,6 +228,17 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
     _assert_eigs(*_js_source(d, "eigs", "re", "im"), want_eig)
     _assert_response(d, want_resp)
     d.save_screenshot(str(tmp_path / "explore_slider.png"))
+
+    # The selector recolours the map by another stored variable.
+    select = next(e for e in d.execute_script(DEEP_QUERY + "return found;", "select")
+                  if "spectral_abscissa" in e.get_attribute("innerHTML"))
+    Select(select).select_by_value("spectral_abscissa")
+    want = ds["spectral_abscissa"].transpose("K_Rf", "K_Rp").values.ravel()
+    wait_for(lambda: np.allclose(_js_source(d, "cells", "color")[0], want, rtol=1e-12), 60,
+             "the map to show spectral_abscissa")
+    assert d.execute_script("return Bokeh.documents[0].get_model_by_name('map').title.text"
+                            ) == "spectral_abscissa"
+    d.save_screenshot(str(tmp_path / "explore_variable.png"))
     assert severe_console(d.get_log("browser")) == []
 
 

@@ -402,7 +402,7 @@ def _palette(kind: str, n_int: int = 2):
     if kind == "int":
         return tuple(Category10[10][k % 10] for k in range(max(n_int, 1)))
     if kind == "div":
-        return tuple(reversed(RdBu11))
+        return RdBu11  # Bokeh's order: low (negative, decaying) blue, high red
     return Viridis256
 
 
@@ -468,8 +468,9 @@ def make_document(doc, ex: Explorer) -> None:
     tips += [(k, f"@{{s_{k}}}") for k in ex.variables]
     fig.add_tools(HoverTool(renderers=[quads], tooltips=tips,
                             formatters={"@cx": "printf", "@cy": "printf"}))
-    bar = ColorBar(color_mapper=mapper, title=_unit_title(ex, var0), width=12)
-    _bar_ticks(bar, pk, FixedTicker)
+    bar = ColorBar(color_mapper=mapper, title=_unit_title(ex, var0), width=12,
+                   ticker=FixedTicker(ticks=[]))
+    _bar_ticks(bar, pk, lo, hi)
     fig.add_layout(bar, "right")
     styles = {"exact": ("black", "solid", "exact stability boundary"),
               "criterion": ("#d62728", "dashed", "paper criterion boundary (det S = 0)"),
@@ -582,7 +583,7 @@ def make_document(doc, ex: Explorer) -> None:
         src.data["color"] = v
         mapper.update(palette=_palette(kind, int(high - low)), low=low, high=high)
         bar.title = _unit_title(ex, new)
-        _bar_ticks(bar, kind, FixedTicker)
+        _bar_ticks(bar, kind, low, high)
         fig.title.text = new
 
     parameter.visible = slider.visible = ex.coupled or ex.linear
@@ -607,16 +608,20 @@ def _fit(rng, v, pad: float = 0.08) -> None:
     rng.update(start=lo - pad * d, end=hi + pad * d)
 
 
-def _bar_ticks(bar, kind: str, FixedTicker) -> None:
-    """A bool map's colour bar names its two colours; other maps get default ticks."""
-    if kind == "bool":
-        bar.ticker = FixedTicker(ticks=[0.25, 0.75])
-        bar.major_label_overrides = {0.25: "False", 0.75: "True"}
-    else:
-        from bokeh.models import BasicTicker
+def _bar_ticks(bar, kind: str, low: float, high: float) -> None:
+    """Ticks of the colour bar (one FixedTicker, updated in place): a bool map names its
+    two colours False/True; any other gets about six round values in [low, high]."""
+    from matplotlib.ticker import MaxNLocator
 
-        bar.ticker = BasicTicker()
-        bar.major_label_overrides = {}
+    if kind == "bool":
+        ticks, names = [0.25, 0.75], {0.25: "False", 0.75: "True"}
+    else:
+        steps = [1, 2, 5, 10]
+        ticks = [float(t) for t in MaxNLocator(6, steps=steps, integer=kind == "int")
+                 .tick_values(low, high) if low <= t <= high]
+        names = {}
+    bar.ticker.ticks = ticks
+    bar.major_label_overrides = names
 
 
 def _axis_label(ex: Explorer, name: str | None) -> str:

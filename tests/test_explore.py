@@ -448,3 +448,23 @@ def test_third_dimension_is_held_and_analysis_only_run_uses_the_default_step(tmp
     np.testing.assert_allclose(r["response"]["F"], np.asarray(traj["F"]).reshape(-1),
                                rtol=1e-12, atol=1e-15)
     assert "default step" in r["scenario"]
+
+
+def test_clicked_point_certificate_is_a_lyapunov_proof(run4):
+    ex = Explorer(Run.open(run4))
+    stable = unstable = 0
+    for i, j in ((3, 6), (0, 0), (6, 8), (1, 2)):
+        r = ex.point(i, j)
+        A, c = r["A"], r["certificate"]
+        if not ex.variables["stable"][j, i]:
+            assert c["status"] != "certified" and c["P"] is None
+            unstable += 1
+            continue
+        P, alpha = c["P"], c["decay_rate"]
+        assert 0 < alpha <= -r["eigenvalues"].real.max() + 1e-12
+        np.testing.assert_allclose(P, P.T, rtol=1e-12)
+        assert np.linalg.eigvalsh(P).min() > 0
+        # V = x'Px decays at rate 2 alpha: A'P + PA + 2 alpha P is negative definite.
+        assert np.linalg.eigvalsh(A.T @ P + P @ A + 2 * alpha * P).max() < 0
+        stable += 1
+    assert stable and unstable

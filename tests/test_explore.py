@@ -52,7 +52,7 @@ def run4(tmp_path_factory):
 
 @contextlib.contextmanager
 def _serving(run_dir):
-    """`hrcmap explore RUN --port 0` in a subprocess; yields its URL; stopped by SIGINT,
+    """`hrcmap explore RUN --port 0` in a subprocess; yields its URL; stopped by SIGTERM,
     after which it must have exited 0 and freed its port."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH",
                                                                                    "")}
@@ -65,7 +65,7 @@ def _serving(run_dir):
         assert m, f"no URL line: {line!r}; stderr: {proc.stderr.read() if proc.poll() else ''}"
         yield m.group(1)
     finally:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)
         try:
             out, err = proc.communicate(timeout=30)
         except subprocess.TimeoutExpired:

@@ -35,8 +35,6 @@ def command(run_dir, port, host):
     check_address(host, port)  # a busy port or a foreign host: before the run is loaded
     with run_lock(run_dir, exclusive=False, create=False):
         ex = Explorer(Run.open(run_dir))  # the page works from this in-memory copy
-    try:
-        serve(ex, host, port, ready=lambda url: click.echo(
-            f"serving {run_dir} at {url} (Ctrl+C stops)"))
-    except KeyboardInterrupt:
-        click.echo("stopped")
+    serve(ex, host, port, ready=lambda url: click.echo(
+        f"serving {run_dir} at {url} (Ctrl+C stops)"))  # returns on Ctrl+C or SIGTERM
+    click.echo("stopped")

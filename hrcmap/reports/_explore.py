@@ -25,6 +25,7 @@ from __future__ import annotations
 import errno
 import html
 import math
+import signal
 import socket
 from collections.abc import Callable
 from typing import Any
@@ -727,7 +728,7 @@ def check_address(host: str, port: int) -> tuple[str, int]:
 
 def serve(ex: Explorer, host: str = "127.0.0.1", port: int = 8050,
           ready: Callable[[str], Any] | None = None) -> None:
-    """Serve the explore page of `ex` at http://HOST:PORT/ until interrupted.
+    """Serve the explore page of `ex` at http://HOST:PORT/ until SIGINT or SIGTERM.
 
     **Arguments:**
 
@@ -748,7 +749,20 @@ def serve(ex: Explorer, host: str = "127.0.0.1", port: int = 8050,
     except SystemExit:  # bokeh exits when it cannot bind (taken since the check)
         raise InputError("--port", f"port {port} on {host} is in use; give another") from None
     server.start()
+    loop = server.io_loop
+
+    def stop(signum, frame):
+        loop.add_callback_from_signal(loop.stop)
+
+    # Explicit handlers: a process started in the background inherits SIGINT ignored, and
+    # SIGTERM (a service manager, a test) should stop the server cleanly too.
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     url_host = f"[{host}]" if ":" in host else host
-    if ready is not None:
-        ready(f"http://{url_host}:{port}/")
-    server.io_loop.start()
+    try:
+        if ready is not None:
+            ready(f"http://{url_host}:{port}/")
+        loop.start()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        server.stop()

@@ -34,7 +34,7 @@ def chrome(proxy_dead: bool = False) -> webdriver.Chrome:
     opts = webdriver.ChromeOptions()
     opts.binary_location = binary
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-              "--window-size=1200,1100", "--no-first-run", "--disable-extensions",
+              "--window-size=1200,1500", "--no-first-run", "--disable-extensions",
               "--disable-background-networking", "--disable-component-update"):
         opts.add_argument(a)
     if proxy_dead:

@@ -21,7 +21,7 @@ __all__ = ["cli", "main"]
 
 #: Sub-command modules; each defines a click object named ``command``.
 _COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg",
-                    "report", "reproduce", "check", "explore"]
+                    "report", "reproduce", "check"]
 
 
 def _usage_line(exc: click.UsageError) -> str:
@@ -80,6 +80,8 @@ class _Group(click.Group):
 def cli():
     """hrcmap: stability, force and certificate maps of human-robot impedance control."""
 
+
+_COMMAND_MODULES.append("explore")  # issue 12 (kept apart from the list: parallel edits)
 
 for _name in _COMMAND_MODULES:
     cli.add_command(importlib.import_module(f"{__name__}.{_name}").command)

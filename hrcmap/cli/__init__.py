@@ -81,6 +81,8 @@ def cli():
     """hrcmap: stability, force and certificate maps of human-robot impedance control."""
 
 
+_COMMAND_MODULES.append("explore")  # issue 12 (kept apart from the list: parallel edits)
+
 for _name in _COMMAND_MODULES:
     cli.add_command(importlib.import_module(f"{__name__}.{_name}").command)
 

@@ -1,4 +1,4 @@
-"""LMI certificates (design.md 3; issue 3): solvers against scipy, verification, families."""
+"""LMI certificates (model.md §3; issue 3): solvers against scipy, verification, families."""
 
 from __future__ import annotations
 
@@ -203,7 +203,7 @@ def test_theta_interval_property_inside_arc():
 
 
 def test_known_unstable_vertex_is_not_certified():
-    # Mode IV at theta = 2.0 is past the flutter boundary (design.md 1.3)
+    # Mode IV at theta = 2.0 is past the flutter boundary (model.md §1.3)
     c = certify_region(theta_mod=[1.75, 2.0], K_nor=10.0)
     assert c.status == "not_certified" and c.P is None
     assert c.solver_status.startswith("not_attempted")

@@ -1,6 +1,6 @@
 """Trust in the certificates (issue 9): marginal points, the one velocity law, the stated
 regions, the robust box's scale and the one Mode IV limit. Every oracle here is written
-independently of hrcmap (design.md section 1's matrix, numpy eigvals, scipy expm)."""
+independently of hrcmap (model.md §1's matrix, numpy eigvals, scipy expm)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ DEFAULTS = {"K_Rd": 10.0, "K_Hp": 10.0, "K_Hd": 50.0, "K_Hf": 10.0, "K_HR": 30.0
 
 
 def _A(K_Rp, K_Rf, K_Rd=10.0, K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0):
-    """design.md section 1's A, written out again (F = -K_HR (x_R + x_H))."""
+    """model.md §1's A, written out again (F = -K_HR (x_R + x_H))."""
     return np.array([
         [0.0, 0.0, 1.0, 0.0],
         [0.0, 0.0, 0.0, 1.0],
@@ -106,7 +106,7 @@ def test_marginal_points_are_not_certified_and_never_crash():
 
 
 def _velocity_zoh(h, K_Rp, K_Rf, d, K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0):
-    """Independent ZOH closed loop of design.md 1.6's law u = -K_Rp x - d x' + K_Rf f with
+    """Independent ZOH closed loop of model.md §1.6's law u = -K_Rp x - d x' + K_Rf f with
     the measured velocity x' = the previous (held) command, the hand continuous (eq. 3).
     State [x_R, x_H, v_H, u_prev]."""
     Ac = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0],

@@ -20,7 +20,7 @@ from hrcmap.sim import (
 
 
 def test_sign_convention_pulls_the_coupling_together():
-    # A stretched coupling (x_R + x_H > 0) pulls the robot back: F < 0 (design.md 1).
+    # A stretched coupling (x_R + x_H > 0) pulls the robot back: F < 0 (model.md §1).
     assert coupling_force(0.1, 0.05, 30.0) == pytest.approx(-4.5)
     # Mode II moves along the applied force: with K_Rp = 0 the robot accelerates with F.
     p = CoupledParams.create(K_Rp=0.0, K_Rf=1.0, **PAPER)

@@ -1,4 +1,4 @@
-"""The event-controlled trajectory generator [J14] (design.md 2): oracles, not self-agreement."""
+"""The event-controlled trajectory generator [J14] (model.md §2): oracles, not self-agreement."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The penducobot of [J14] (design.md 2): model, linearisation, controllability, LQR, loops."""
+"""The penducobot of [J14] (model.md §2): model, linearisation, controllability, LQR, loops."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ ODD = pb.PenducobotParams(m=7.0, mu=1.3, l=2.5, L=3.2, h=0.7, f_O=0.3, f_A=0.45,
 
 
 def _sympy_lagrangian():
-    """Euler-Lagrange equations of the sketch, from scratch (design.md 2)."""
+    """Euler-Lagrange equations of the sketch, from scratch (model.md §2)."""
     th, al, thd, ald, thdd, aldd = sp.symbols("th al thd ald thdd aldd", real=True)
     m, mu, l, L, h, g = sp.symbols("m mu l L h g", positive=True)
     # bar about O: inertia m L^2/3; point mass mu at l e(th) + h e(al)

@@ -98,7 +98,7 @@ def _scenario(name, **over):
 @pytest.mark.parametrize("T_switch", [0.0, 0.05])
 def test_switched_against_solve_ivp(T_switch):
     # Fig. 7's workspace rule, sped up; solve_ivp integrates each step with the decisions
-    # the supervisor made (mode per step), rebuilding the fuzzy ramp from design.md 1.5
+    # the supervisor made (mode per step), rebuilding the fuzzy ramp from model.md §1.5
     # and sampling it at the step start, as the digital controller does.
     p, r, _ = _scenario("fig7_workspace", v_Hr=-0.3, x_ws1=0.01, x_ws2=0.015,
                         T_switch=T_switch)

@@ -34,7 +34,7 @@ duration = 6.0
 
 
 def _count_phase_changes(Fx, Fy, up, down, eps_r, eps_f, dt):
-    """The automaton of design.md 2 as a plain loop: stop -> rise when |F| >= up; rise ->
+    """The automaton of model.md §2 as a plain loop: stop -> rise when |F| >= up; rise ->
     fall when |F| < down, -> cruise after eps_r; cruise -> fall when |F| < down; fall ->
     stop after eps_f (a ramp lasts round(eps / dt) samples). Returns (changes, rises)."""
     n_r, n_f = round(eps_r / dt), round(eps_f / dt)

@@ -266,7 +266,7 @@ def test_report_names_the_robot_of_each_validated_point():
 
 
 def test_velocity_law_chatters_above_one_on_the_description():
-    """The sampled velocity law's chatter (design.md 1.6) is a property of the law, not of
+    """The sampled velocity law's chatter (model.md §1.6) is a property of the law, not of
     the robot: quiet at loop gain 0.5, chattering at 1.5, continuous model stable."""
     from hrcmap.validation import velocity_chatter
 

@@ -1,4 +1,4 @@
-"""Validation on the simulated UR5 (issue 4; design.md sections 1.6 and 4).
+"""Validation on the simulated UR5 (issue 4; model.md §1.6 and §4).
 
 Simulated spans are kept to a few seconds: the Python control loop runs about 4-9x
 faster than real time on the CI machine.
@@ -66,7 +66,7 @@ def test_model_data():
 
 
 def test_sensor_reads_applied_force():
-    """The flange sensor, held still, reads an applied tool force (design.md 1.4)."""
+    """The flange sensor, held still, reads an applied tool force (model.md §1.4)."""
     rig = Ur5Rig("osc")
     from hrcmap.validation._hand import apply_tool_force
 
@@ -126,14 +126,14 @@ def test_unstable_growth_rate():
 
 
 def test_hand_convention():
-    """The hand's force is design.md's F = -K_HR (x_R + x_H)."""
+    """The hand's force is model.md §1's F = -K_HR (x_R + x_H)."""
     h = SimHand(CoupledParams.create(K_HR=30.0), x_H0=0.02)
     assert h.force(0.01, 0.0) == pytest.approx(-30.0 * 0.03)
 
 
 def test_velocity_law_chatters_above_one():
     """The sampled velocity law chatters in Mode II for K_Rf b > 1, though the continuous
-    model is stable (design.md 1.6)."""
+    model is stable (model.md §1.6)."""
     low, high = velocity_chatter((0.5, 1.5), rate=500, duration=0.6)
     assert low["continuous_stable"] and high["continuous_stable"]
     assert not low["chatters"]

@@ -1,4 +1,4 @@
-"""The two UR5 assembly workflows of design.md 1.6 (issue 4)."""
+"""The two UR5 assembly workflows of model.md §1.6 (issue 4)."""
 
 from __future__ import annotations
 

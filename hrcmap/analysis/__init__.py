@@ -1,4 +1,4 @@
-"""Analysis: exact stability, the paper's criterion, boundaries, equilibria (design.md 1.2-1.3).
+"""Analysis: exact stability, the paper's criterion, boundaries, equilibria (model.md §1.2–1.3).
 
 Public API:
 
@@ -10,7 +10,7 @@ Public API:
 - :func:`edge_crossing`: where and how a path leaves the stable region (real root or
   complex pair).
 
-Certificates (design.md 3; re-verified in float64 independently of the solver):
+Certificates (model.md §3; re-verified in float64 independently of the solver):
 
 - :func:`certify_points`, :func:`certify_matrices`, :func:`certify_point`: per point.
 - :func:`common_lyapunov`, :func:`certify_region`, :func:`certify_robust`,

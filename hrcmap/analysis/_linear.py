@@ -1,7 +1,7 @@
 """Exact stability analysis of any linear model x' = A x + b with 2 <= n <= 12 states.
 
 The generic counterpart of :mod:`hrcmap.analysis._stability` (whose quartic path is
-specialised to the coupled model, design.md 1.3) for model kinds that declare themselves
+specialised to the coupled model, model.md §1.3) for model kinds that declare themselves
 linear: A(p) and a constant input b(p). Like the quartic path, everything is elementwise
 arithmetic with the points along the trailing axis (A as an (n, n, points) array, in
 blocks of 1024 points that stay in cache), which XLA fuses into a few loops; batched
@@ -56,7 +56,7 @@ blocks of 1024 points that stay in cache), which XLA fuses into a few loops; bat
   (non-finite A). At n = 4 on the coupled model 1/2 are its ``boundary`` 1 (divergence,
   det S <= 0) and 2 (flutter).
 - ``eq_exists`` is ``stable`` (which implies |det A| > tol a_bar_n: A nonsingular to the
-  tolerance) with a finite solution, as in ``analyze`` (design.md 1.2): equilibria of
+  tolerance) with a finite solution, as in ``analyze`` (model.md §1.2): equilibria of
   unstable or singular points are NaN.
 """
 

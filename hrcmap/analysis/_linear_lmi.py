@@ -1,4 +1,4 @@
-"""Lyapunov certificates for n-state linear models (design.md section 3, any 2 <= n <= 12).
+"""Lyapunov certificates for n-state linear models (model.md §3, any 2 <= n <= 12).
 
 The n-state counterparts of the coupled model's per-point and region certificates in
 :mod:`hrcmap.analysis._lmi`, whose machinery they reuse (batched Kronecker Lyapunov

@@ -1,4 +1,4 @@
-"""Quadratic Lyapunov certificates (LMIs) for the coupled model (design.md section 3).
+"""Quadratic Lyapunov certificates (LMIs) for the coupled model (model.md §3).
 
 A *certificate* is a matrix P = P^T > 0 with A^T P + P A <= -2 alpha P for every matrix A
 it covers; alpha >= 0 is its guaranteed decay rate (every trajectory satisfies
@@ -19,7 +19,7 @@ it covers; alpha >= 0 is its guaranteed decay rate (every trajectory satisfies
 
 **Why the vertices of a box suffice (multi-affine parameters).** A = [[0, I], [-S, -D]]
 with s11 = K_Rp + K_Rf (K_HR + K_RE), s12 = K_Rf K_HR, s21 = K_Hf K_HR,
-s22 = K_Hp + K_Hf K_HR, D = diag(K_Rd + K_Rf D_RE, K_Hd) (design.md 1) is affine in
+s22 = K_Hp + K_Hf K_HR, D = diag(K_Rd + K_Rf D_RE, K_Hd) (model.md §1) is affine in
 (K_Rp, K_Rf) jointly and affine in each other parameter separately, but *not* jointly
 (K_Hf K_HR and K_Rf K_HR are bilinear): A is multi-affine. For a fixed P and a unit
 vector x, q(theta) = x^T (A(theta)^T P + P A(theta) + 2 alpha P) x is then multi-affine
@@ -213,7 +213,7 @@ def coupled_matrices(params: Mapping[str, Any], environment: str = "none") -> np
     """Stack of A matrices (N, 4, 4) of the coupled model for flat parameter arrays.
 
     Uses :func:`hrcmap.analysis._stability.stiffness_damping` (the single home of S and D,
-    design.md 1), so it agrees with :func:`hrcmap.sim._coupled.system_matrices`. Missing
+    model.md §1), so it agrees with :func:`hrcmap.sim._coupled.system_matrices`. Missing
     fields take their registered defaults.
 
     **Arguments:**
@@ -380,7 +380,7 @@ def verify_continuous(P, matrices: Sequence[np.ndarray], alpha: float = 0.0,
     P is symmetrised and scaled to lambda_max(P) = 1. It passes if lambda_min(P) > rtol and,
     for every k, lambda_max(A_k^T P + P A_k + 2 alpha P) < -rtol (2 |A_k|_2 + 2 |alpha|);
     the thresholds exceed the Lyapunov expression's rounding error ~500 times (module
-    docstring). This is design.md 3's numerical re-check after the solve.
+    docstring). This is model.md §3's numerical re-check after the solve.
 
     **Arguments:**
 
@@ -505,7 +505,7 @@ def certify_matrices(A: np.ndarray, backoff: float = 1e-3, rtol: float = RTOL) -
 
 def certify_point(A: np.ndarray, method: str = "lyapunov", backoff: float = 1e-3,
                   rtol: float = RTOL) -> Certificate:
-    """Certificate with a guaranteed decay rate for one matrix (design.md 3, family 1).
+    """Certificate with a guaranteed decay rate for one matrix (model.md §3, family 1).
 
     ``method="lyapunov"``: the closed form of :func:`certify_matrices`.
     ``method="sdp"``: maximise alpha by bisection on the LMI of :func:`common_lyapunov`
@@ -554,7 +554,7 @@ def certify_points(params: Mapping[str, np.ndarray], environment: str = "none",
       sample periods h (s) for the zero-order-hold model of `law` (see
       :mod:`hrcmap.analysis._lmi_sampled`).
     - `law`: ``"acceleration"`` (Z23 eq. 2 computed each period and held) or
-      ``"velocity"`` (design.md 1.6).
+      ``"velocity"`` (model.md §1.6).
 
     **Returns:** dict of arrays of length N: ``certified`` (bool), ``decay_rate`` (s^-1,
     NaN where not certified), ``decay_bound`` (-spectral abscissa), ``cert_status``
@@ -648,7 +648,7 @@ def common_lyapunov(matrices: Sequence[np.ndarray], *, maximize_decay: bool = Tr
 
     - `matrices`: the family A_1..A_m, a non-empty sequence of (n, n) arrays of one size.
     - `maximize_decay`: bisect on alpha for the largest common decay rate (default True);
-      False stops after the alpha = 0 LMI (design.md 3's plain existence question).
+      False stops after the alpha = 0 LMI (model.md §3's plain existence question).
     - `decay_rtol`: relative width of the alpha bracket at which the bisection stops
       (default 1e-3).
     - `rtol`: relative tolerance of the float64 re-check (default :data:`RTOL`).
@@ -874,7 +874,7 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
                    maximize_decay: bool = True, max_overshoot: float = 5e-3,
                    rtol: float = RTOL, field: str = "region") -> Certificate:
     """One P for a box of gains, or a theta_mod interval at fixed (or boxed) K_nor
-    (design.md 3, family 4; Z23 eq. 6); human parameters in `box` make it robust.
+    (model.md §3, family 4; Z23 eq. 6); human parameters in `box` make it robust.
 
     **Arguments:** see :func:`family_vertices`; `environment` as for ``analyze``.
 
@@ -921,7 +921,7 @@ def certify_region(box: Mapping[str, Any] | None = None, *, theta_mod=None, K_no
 def certify_robust(gains: Mapping[str, Any] | None = None,
                    human: Mapping[str, Any] | None = None, **kwargs) -> Certificate:
     """Robust certificate: one P for a gain set times a box of human parameters
-    (K_Hp, K_Hd, K_Hf, K_HR; design.md 3, family 2). The certified set is the Cartesian
+    (K_Hp, K_Hd, K_Hf, K_HR; model.md §3, family 2). The certified set is the Cartesian
     product. Keyword arguments as :func:`certify_region`.
 
     **Arguments:**
@@ -953,7 +953,7 @@ THETA_BOUNDARY_TOL = 1e-6
 
 
 def _exact_stable(theta, K_nor: float, base: Mapping[str, Any], environment: str):
-    """The exact verdict (Routh-Hurwitz on the characteristic quartic, design.md 1.3, the
+    """The exact verdict (Routh-Hurwitz on the characteristic quartic, model.md §1.3, the
     maps' ``stable``) on the arc K_Rp = K_nor sin(theta), K_Rf = K_nor cos(theta)."""
     t = np.atleast_1d(np.asarray(theta, dtype=np.float64))
     cols = _columns({**base, "K_Rp": np.maximum(K_nor * np.sin(t), 0.0),
@@ -967,7 +967,7 @@ def exact_theta_boundary(theta_lo: float, theta_hi: float, K_nor: float,
                          base: Mapping[str, Any] | None = None, environment: str = "none",
                          n_grid: int = 2001, tol: float = THETA_BOUNDARY_TOL) -> float:
     """The first loss of exact stability along theta_mod in [theta_lo, theta_hi] at fixed
-    K_nor (Z23 eq. 6; design.md 1.3): the exact verdict on a grid of `n_grid` angles, then
+    K_nor (Z23 eq. 6; model.md §1.3): the exact verdict on a grid of `n_grid` angles, then
     bisection on it until the bracket is narrower than `tol`.
 
     **Arguments:**
@@ -1008,7 +1008,7 @@ def exact_theta_boundary(theta_lo: float, theta_hi: float, K_nor: float,
 def mode_iv_limit(K_nor: float | None = None, base: Mapping[str, Any] | None = None,
                   environment: str = "none", tol: float = THETA_BOUNDARY_TOL) -> float:
     """The exact Mode IV stability limit on theta_mod at fixed K_nor: the first theta in
-    [pi/2, pi] where the coupled model loses stability (design.md 1.1, 1.3; at the paper's
+    [pi/2, pi] where the coupled model loses stability (model.md §1.1, §1.3; at the paper's
     values and K_Rd = 10 a flutter boundary, Delta_3 = 0, before the paper's theta_c of
     Z23 eq. 27). The one computation of this number that reports and certificates quote.
 
@@ -1052,7 +1052,7 @@ def largest_certified_interval(theta_lo: float = math.pi / 2, theta_hi: float | 
                                max_overshoot: float = 5e-3, rtol: float = RTOL
                                ) -> Certificate:
     """Largest [theta_lo, t] (default Mode IV, theta_lo = pi/2) that one P certifies, by
-    bisection on t (design.md 3, family 4; Z23 eqs. 6, 27).
+    bisection on t (model.md §3, family 4; Z23 eqs. 6, 27).
 
     Upper end of the search: `theta_hi` (default pi), cut at the first exactly unstable
     theta of the nominal model (no P can exist beyond). Each trial solves the alpha = 0
@@ -1065,7 +1065,7 @@ def largest_certified_interval(theta_lo: float = math.pi / 2, theta_hi: float | 
     **Arguments:**
 
     - `theta_lo`: fixed lower end of the interval in rad (default pi/2, Mode IV's closed
-      lower end, design.md 1.1).
+      lower end, model.md §1.1).
     - `theta_hi`: upper end of the search in rad (default None: pi).
     - `K_nor`: gain magnitude in 1/s^2 (default None: its registered default, 10).
     - `base`: parameter name -> fixed value for everything else (default None: registered

@@ -1,5 +1,5 @@
 """Certificate families from a configuration (``hrcmap certify CONFIG.toml``), their JSON
-records, and the built-in example ``zhao2023-modes`` (design.md 3; issue 3).
+records, and the built-in example ``zhao2023-modes`` (model.md §3; issue 3).
 
 A configuration has a ``[model]`` table of fixed values (as for ``hrcmap sweep``; it may
 also hold ``environment`` and switch parameters such as ``theta_III``) and one
@@ -21,7 +21,7 @@ also hold ``environment`` and switch parameters such as ``theta_III``) and one
     mode labels) and ``search_signal`` (default true).
 ``sampled``
     ``period`` (s) or ``rate_hz``, ``law`` ("acceleration" or "velocity"), ``d_v`` (the
-    damping gain d >= 0 of design.md 1.6), ``h_max``, and fixed gains (numbers).
+    damping gain d >= 0 of model.md §1.6), ``h_max``, and fixed gains (numbers).
 
 Everything is checked before anything is computed, so bad input raises
 :class:`hrcmap.InputError` and nothing is written.
@@ -300,7 +300,7 @@ def _parse_family(name: str, spec: Mapping[str, Any], base, switch, env) -> Fami
                          "choose one of " + ", ".join(LAWS))
     d_v = _number(spec.get("d_v", 0.0), f"{field}.d_v")
     if not d_v >= 0.0:
-        raise InputError(f"{field}.d_v", "the damping gain d must be >= 0 (design.md 1.6)")
+        raise InputError(f"{field}.d_v", "the damping gain d must be >= 0 (model.md §1.6)")
     h_max = _number(spec.get("h_max", 1.0), f"{field}.h_max")
     if not h_max > 0:
         raise InputError(f"{field}.h_max", "must be positive")

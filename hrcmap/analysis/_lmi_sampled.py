@@ -1,4 +1,4 @@
-"""Sampled-data certificates: the controller at a finite rate (design.md 1.6 and 3).
+"""Sampled-data certificates: the controller at a finite rate (model.md §1.6 and §3).
 
 A UR5 takes commands at 125-500 Hz. Two discrete-time models of one axis, both exact
 zero-order-hold discretisations (matrix exponential of the augmented system), with the
@@ -10,8 +10,8 @@ pessimistic):
   robot is the double integrator x_R'' = u, the human stays continuous (Z23 eq. 3, with
   the coupling F = -K_HR (x_R + x_H)), u_k = -K_Rp x_R,k - K_Rd v_R,k + K_Rf F_k (plus
   the spring environment through the sensor). State [x_R, x_H, v_R, v_H]; as h -> 0 the
-  closed loop tends to exp(A h) with the A of design.md 1.
-- ``law="velocity"``: the speed-control law of Z23 eq. 33 in design.md 1.6's form,
+  closed loop tends to exp(A h) with the A of model.md §1.
+- ``law="velocity"``: the speed-control law of Z23 eq. 33 in model.md §1.6's form,
   u_k = -K_Rp (x_R,k - x_Rr) - d_v v_R,k + K_Rf F_k with d_v >= 0 (damping that damps),
   defined once in :func:`hrcmap.sim._velocity_law.velocity_command` (the UR5 velocity
   controller of the validation evaluates the same function), with the robot an ideal
@@ -103,7 +103,7 @@ def _open_loop(params, law, environment, d_v):
     A0[:, 2, 2] = A[:, 3, 3]
     B = np.zeros((N, 4, 1))
     B[:, 0, 0] = 1.0
-    # u_k: the one velocity law (design.md 1.6) at the sampled state, the measured robot
+    # u_k: the one velocity law (model.md §1.6) at the sampled state, the measured robot
     # velocity being the held previous command u_prev; no grip damping in this model.
     spring = environment == "spring"
     cx, ch, cv, cr = velocity_law_coefficients(
@@ -129,12 +129,12 @@ def sampled_matrices(params: Mapping[str, Any], h, law: str = "acceleration",
       defaults.
     - `h`: sample period in s, a scalar or shape (N,) (one period per point).
     - `law`: ``"acceleration"`` (default; Z23 eq. 2 computed every period and held) or
-      ``"velocity"`` (the speed-control law of Z23 eq. 33, design.md 1.6), see the module
+      ``"velocity"`` (the speed-control law of Z23 eq. 33, model.md §1.6), see the module
       docstring.
     - `environment`: ``"none"`` (default), ``"spring"`` (through the force sensor) or
       ``"wall"`` (out of contact).
     - `d_v`: dimensionless damping gain d >= 0 of the velocity law, the ``- d xi'`` of
-      design.md 1.6 (default 0; the paper gives none); ignored by the acceleration law.
+      model.md §1.6 (default 0; the paper gives none); ignored by the acceleration law.
 
     **Returns:** Ad, shape (N, 4, 4): the one-period closed-loop transition matrix, state
     [x_R, x_H, v_R, v_H] (acceleration law) or [x_R, x_H, v_H, u_{k-1}] (velocity law).
@@ -156,7 +156,7 @@ def sampled_matrices(params: Mapping[str, Any], h, law: str = "acceleration",
 def velocity_law_continuous(params: Mapping[str, Any], environment: str = "none",
                             d_v: float = 0.0) -> np.ndarray:
     """The continuous-time counterpart of the velocity law, state [x_R, x_H, v_H]:
-    x_R' = (-K_Rp x_R + K_Rf F) / (1 + d_v), human as in design.md 1
+    x_R' = (-K_Rp x_R + K_Rf F) / (1 + d_v), human as in model.md §1
     (:func:`hrcmap.sim._velocity_law.velocity_law_matrices` without grip damping).
 
     **Arguments:** `params`, `environment` as for :func:`sampled_matrices`; `d_v` the
@@ -175,7 +175,7 @@ def velocity_law_continuous(params: Mapping[str, Any], environment: str = "none"
 
 def _check_damping(d_v, field: str = "sampled.d_v") -> None:
     if not (math.isfinite(d_v) and d_v >= 0):
-        raise InputError(field, f"the damping gain d must be a number >= 0 (design.md 1.6), "
+        raise InputError(field, f"the damping gain d must be a number >= 0 (model.md §1.6), "
                                 f"got {d_v!r}")
 
 

@@ -1,11 +1,11 @@
 """Certificates under switching: a common P, mode-wise P's with a dwell time, and a
-destabilising switching signal when the dwell time is violated (design.md 1.5 and 3,
+destabilising switching signal when the dwell time is violated (model.md §1.5 and §3,
 family 3; Z23 section 3).
 
 - **Arbitrary switching** (:func:`certify_switching`): one P for every vertex of every
   mode a rule can visit (:func:`hrcmap.analysis._lmi.common_lyapunov`). It then also
   covers any time variation of A inside the convex hull of those vertices. A hard switch
-  jumps between the mode matrices; a *fuzzy* switch (design.md 1.5) moves theta along the
+  jumps between the mode matrices; a *fuzzy* switch (model.md §1.5) moves theta along the
   arc between them, which the hull of the end points does not contain: certify the whole
   theta interval as one mode (a ``region``) to cover the ramps.
 - **Dwell time** (:func:`certify_dwell`): Geromel & Colaneri (2006, Thm. 1): if there are
@@ -65,7 +65,7 @@ __all__ = [
     "destabilizing_signal",
 ]
 
-#: The switch-rule parameter that holds each mode's theta_mod (design.md 1.1, 1.5).
+#: The switch-rule parameter that holds each mode's theta_mod (model.md §1.1, §1.5).
 MODE_THETA = {1: "theta_I", 2: "theta_II", 3: "theta_III", 4: "theta_IV"}
 _ROMAN = {"I": 1, "II": 2, "III": 3, "IV": 4}
 
@@ -82,7 +82,7 @@ def mode_vertices(modes: Sequence[Any], *, thetas: Mapping[str, float] | None = 
                   K_nor: float | None = None, base: Mapping[str, Any] | None = None,
                   human: Mapping[str, Any] | None = None, max_overshoot: float = 5e-3,
                   field: str = "switching") -> list[list[dict[str, float]]]:
-    """Vertex sets of the modes a switch rule visits (Z23 eq. 6, design.md 1.5).
+    """Vertex sets of the modes a switch rule visits (Z23 eq. 6, model.md §1.5).
 
     Mode m uses theta_mod = ``thetas[MODE_THETA[m]]`` (default: the registered switch
     parameter, e.g. theta_III = pi/4; a [lo, hi] interval makes the mode a theta range)
@@ -121,7 +121,7 @@ def certify_switching(matrix_sets: Sequence[Sequence[np.ndarray]] | None = None,
     with :func:`mode_vertices` keyword arguments). ``not_certified`` means no common
     quadratic Lyapunov function exists for these matrices (or none was found), which does
     not mean that some switching signal destabilises: see :func:`certify_dwell`.
-    (design.md 3, family 3.)
+    (model.md §3, family 3.)
 
     **Arguments:**
 
@@ -243,7 +243,7 @@ def certify_dwell(matrices: Sequence[np.ndarray] | None = None, *,
     Give one matrix per mode (`matrices`) or `modes` (labels 1-4, one parameter point
     each: a dwell certificate is not vertex-checkable, exp(A T) is not multi-affine).
     `transitions`: allowed switches (i, j) by position; default every ordered pair.
-    (design.md 3, family 3.)
+    (model.md §3, family 3.)
 
     **Arguments:**
 

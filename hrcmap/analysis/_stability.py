@@ -1,4 +1,4 @@
-"""Exact stability, the paper's criterion, instability type and equilibrium (design.md 1.2-1.3).
+"""Exact stability, the paper's criterion, instability type and equilibrium (model.md §1.2–1.3).
 
 Everything here is elementwise arithmetic over a structure of arrays (one array per
 parameter), which XLA fuses into a single loop; batched 4x4 ``eigvals`` or ``dot_general``
@@ -11,7 +11,7 @@ and the quartic is Hurwitz iff a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and
 Delta3 = a3 Delta2 - a1^2 a4 > 0 (Routh-Hurwitz). The spectral abscissa comes from the
 real factorisation of the quartic into two quadratics (Ferrari), polished by Newton steps.
 
-Three different questions get three different variables (design.md 1.3):
+Three different questions get three different variables (model.md §1.3):
 
 - ``boundary``: the paper's criterion against the exact verdict at the point (0 stable,
   1 unstable and det S <= 0, so the criterion agrees, 2 unstable although det S > 0: the
@@ -68,7 +68,7 @@ def char_poly(s11, s12, s21, s22, d1, d2):
 
     det(lambda^2 I + lambda D + S) = lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4
     with a1 = d1 + d2, a2 = s11 + s22 + d1 d2, a3 = d1 s22 + d2 s11, a4 = det S (see the
-    module docstring; design.md 1.3).
+    module docstring; model.md §1.3).
 
     **Arguments:**
 
@@ -92,7 +92,7 @@ def hurwitz(a1, a2, a3, a4):
 
     The quartic lambda^4 + a1 lambda^3 + a2 lambda^2 + a3 lambda + a4 is Hurwitz iff
     a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and Delta3 = a3 Delta2 - a1^2 a4 > 0
-    (design.md 1.3; where the exact boundary has Delta3 = 0 a complex pair crosses the
+    (model.md §1.3; where the exact boundary has Delta3 = 0 a complex pair crosses the
     imaginary axis, where it has a4 = 0 a real root crosses zero).
 
     **Arguments:**
@@ -235,10 +235,10 @@ def _instability(stable, root, a1, a2, a3, a4):
 
 
 def paper_criterion(p: CoupledParams, environment: str = "none"):
-    """The paper's "S negative definite" determinant test, Z23 eq. 26 with design.md's sign.
+    """The paper's "S negative definite" determinant test, Z23 eq. 26 in model.md §1's sign.
 
     K_Rp K_Hp + (K_Rp K_Hf + K_Hp K_Rf) K_HR > 0 (plus the spring environment's term).
-    Necessary for stability, not sufficient (design.md 1.3).
+    Necessary for stability, not sufficient (model.md §1.3).
 
     **Arguments:**
 
@@ -256,7 +256,7 @@ def critical_theta(K_Hp, K_Hf, K_HR):
     """Mode IV's critical switch angle, Z23 eq. 27: pi - atan(K_Hp K_HR / (K_Hp + K_Hf K_HR)).
 
     det S > 0 at fixed K_nor > 0 exactly for theta < theta_c (theta in [0, pi]).
-    Independent of K_nor (design.md 1.3).
+    Independent of K_nor (model.md §1.3).
 
     **Arguments:**
 
@@ -427,7 +427,7 @@ def edge_crossing(p_stable: CoupledParams, p_unstable: CoupledParams,
     `iterations` bisection steps on the exact verdict (Routh-Hurwitz, :func:`hurwitz`) find
     the first crossing s* (the last one, if the path crosses several times, is not
     guaranteed). The roots move continuously and the quartic is monic, so they can leave
-    the open left half-plane only through 0 or through +-i omega (design.md 1.3):
+    the open left half-plane only through 0 or through +-i omega (model.md §1.3):
 
     - ``crossing == 1`` (real): a real eigenvalue passes through zero, a4 = det S = 0 at
       s*: the paper's criterion boundary;

@@ -1,4 +1,4 @@
-"""``hrcmap certify``: LMI certificates of stability (design.md 3; issue 3).
+"""``hrcmap certify``: LMI certificates of stability (model.md §3; issue 3).
 
     hrcmap certify CONFIG.toml --out DIR         families of a [certify] table
     hrcmap certify --example zhao2023-modes --out DIR

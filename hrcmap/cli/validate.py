@@ -40,7 +40,7 @@ __all__ = ["command"]
               help="'auto' or 'NAME=V,NAME=V;NAME=V,...' (every swept parameter, in range).")
 @click.option("--controller", type=click.Choice(["osc", "velocity"]), default="osc",
               show_default=True,
-              help="osc (computed torque, design eq. 2) or velocity (speed control, 1.6); "
+              help="osc (computed torque, Z23 eq. 2) or velocity (speed law, model.md §1.6); "
                    "an admittance run: its own law on the osc inner loop (velocity refused).")
 @click.option("--rate", default=None,
               help="control rate in Hz (500, 1000); default 1000, 500 for --example.")

@@ -135,7 +135,7 @@ class LinearModelSpec:
         tree (:meth:`~hrcmap.kinds._expr.Expr.degree`), conservatively: True is a proof,
         False may be returned for an entry that simplifies to an affine one (``k*k/k``).
         When True, A(p)^T P + P A(p) is multi-affine in those names, so an LMI holding at
-        the vertices of a box of them holds on the whole box (design.md §3, robust
+        the vertices of a box of them holds on the whole box (model.md §3, robust
         certificates: quadratic stability).
 
         **Arguments:**

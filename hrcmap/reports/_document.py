@@ -510,7 +510,7 @@ def _certificate_sections(ctx: RunContext) -> list[Section]:
         for var in ("decay_rate", "max_stable_period"):
             if var in ds and np.isfinite(np.asarray(ds[var].values, dtype=float)).any():
                 figs.append(variable_figure(ds, var))
-        paras = [("", "Per-point LMI certificates (design.md 3, family 1): a matrix P ≻ 0 "
+        paras = [("", "Per-point LMI certificates (docs/model.md §3, family 1): a matrix P ≻ 0 "
                       "with AᵀP + PA ⪯ −2αP, re-checked numerically. Not certified means "
                       "no certificate was found, never that the point is unstable.")]
         if "max_stable_period" in ds:
@@ -557,7 +557,7 @@ def _validation_sections(ctx: RunContext) -> list[Section]:
     robots = ", ".join(sorted({str(r.get("robot", "ur5-light")) for r in ctx.validation}))
     return [Section("Validation in MuJoCo", [
         ("", f"Chosen points re-run on a UR5 model ({robots}) in MuJoCo with its full rigid-body "
-             f"dynamics and a simulated hand (design.md 4); {n_ok} of {len(ctx.validation)} "
+             f"dynamics and a simulated hand (docs/model.md §4); {n_ok} of {len(ctx.validation)} "
              f"agree with the reduced model (same verdict, and the equilibrium force or "
              f"growth rate within the validation tolerances).")],
         tables=[Table("validation.json", ["point", "robot", "where", "stable (red.)",
@@ -680,7 +680,7 @@ def _summary_table(ds) -> Table:
     return Table("Stability by mode", ["mode", "points", "stable", "unstable, det S ≤ 0",
                                        "unstable, det S > 0"],
                  rows, "Fractions of the grid points of each mode (mode from θ = "
-                       "atan2(K_Rp, K_Rf) and ε, design.md 1.1); det S > 0 is the paper's "
+                       "atan2(K_Rp, K_Rf) and ε, docs/model.md §1.1); det S > 0 is the paper's "
                        "criterion, wrong in the last column.")
 
 
@@ -784,7 +784,7 @@ def run_document(run_dir: str | Path) -> Document:
              "and the physics engine.")], tables=[cross_check_table(ctx)]))
     return Document(f"hrcmap report: {run_dir.name}",
                     "Stability, interaction force and cross-checks of one sweep "
-                    "(design.md sections 1–4).", meta, sections)
+                    "(docs/model.md §1–4).", meta, sections)
 
 
 def _point_values(run_dir, ds) -> dict[str, float]:

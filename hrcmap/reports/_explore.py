@@ -164,7 +164,7 @@ class Explorer:
         The exact boundary is the zero contour of the stored spectral abscissa (sub-grid,
         not a staircase of the verdict); the criterion's the zero contour of ``det_S``
         (Z23 eq. 26); each falls back to the 0.5 contour of its boolean. Mode regions are
-        the rays theta = eps, pi/2 - eps, pi/2 (design.md 1.5) on a (K_Rp, K_Rf) plane,
+        the rays theta = eps, pi/2 - eps, pi/2 (docs/model.md §1.5) on a (K_Rp, K_Rf) plane,
         else the contours of ``mode``.
         """
         out = {k: {"xs": [], "ys": []} for k in ("exact", "criterion", "modes")}

@@ -1,6 +1,6 @@
 """``hrcmap reproduce PAPER --out DIR``: every run a paper's figures need, then one report.
 
-**zhao2023** (Z23; design.md 1). Runs, under ``DIR``:
+**zhao2023** (Z23; docs/model.md §1). Runs, under ``DIR``:
 
 - ``fig4/``: the ``zhao2023-fig4`` sweep over (K_Rp, K_Rf) with the step simulation;
 - ``fig5/``: the ``zhao2023-fig5`` sweep over θ_mod at K_nor = 10;
@@ -485,7 +485,7 @@ def _fig8(tr, sweep) -> Section:
         {"ylabel": "|F| (N)", "lines": lines_F},
     ], key="z23_fig8", title="Fig. 8 — fuzzy switch for several ramp durations T",
         caption=("Scenario fig7_workspace with the fuzzy switch (θ_mod ramps linearly over "
-                 "T_switch, design.md 1.5): robot position (top), θ_mod (middle) and the "
+                 "T_switch, docs/model.md §1.5): robot position (top), θ_mod (middle) and the "
                  "interaction force |F| (bottom) for T = "
                  + ", ".join(f"{T:g}" for T in FIG8_T) + " s (grey: the hard switch of "
                  "Fig. 7). K_nor = 10, paper human values, K_Rd = 10."))
@@ -695,7 +695,7 @@ def reproduce_zhao2023(out: str | Path, quick: bool = False,
                                 ("fig9_peg", tr9))]
     sections.insert(0, Section("Runs", [
         ("", "Zhao et al. 2023 (Z23), Engineering, doi 10.1016/j.eng.2022.08.022, "
-             "reproduced with hrcmap's reading of the model (design.md 1: F = −K_HR (x_R + "
+             "reproduced with hrcmap's reading of the model (docs/model.md §1: F = −K_HR (x_R + "
              "x_H), so drag-and-drop moves along the applied force). Human values of Z23 "
              "section 4 (K_Hp = 10, K_Hd = 50, K_Hf = 10, K_HR = 30); K_Rd = 10, x_Hr = "
              "0.1 m, ε = 0.1 rad and the scenario thresholds are hrcmap's defaults (the "
@@ -871,7 +871,7 @@ def _j14_tracking(size) -> list[Section]:
                 f"{np.abs(li['e_phi']).max():.3g}), peak torque {np.abs(nl['tau']).max():.3g} "
                 f"N m. Closed-loop eigenvalues of the design: slowest real part "
                 f"{np.max(d.eigenvalues.real):.3g} 1/s. The paper's own computation (Q "
-                f"applied in the wrong coordinates, design.md 2) gives a slowest real part "
+                f"applied in the wrong coordinates, docs/model.md §2) gives a slowest real part "
                 f"of {np.max(paper.eigenvalues.real):.3g} 1/s and gains on (θ, dθ/dt, φ, "
                 f"dφ/dt), as the paper prints them, {np.round(paper.K_as_printed, 1).tolist()} "
                 f"against {np.round(d.K_as_printed, 1).tolist()}.")
@@ -961,7 +961,7 @@ def reproduce_jlassi2014(out: str | Path, quick: bool = False, formats=FORMATS,
     sections.append(_j14_chatter(size, out))
     sections.insert(0, Section("Setting", [
         ("", "Jlassi, Tliba, Chitour 2014 (J14), Industrial Robot 41(1), reproduced with "
-             "hrcmap's reading (design.md 2): the event-controlled trajectory generator and "
+             "hrcmap's reading (docs/model.md §2): the event-controlled trajectory generator and "
              "the penducobot stabilised by LQR, m = 10 kg, μ = 2 kg, l = 4 m, L = 5 m, "
              "h = 0.5 m, f_O = f_A = 0.8 N m s/rad, thresholds 4.475 N, ε_r = 0.6 s, "
              "ε_f = 0.3 s, start θ = −45°, pendulum hanging. The push's amplitude and "

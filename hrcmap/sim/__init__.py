@@ -1,4 +1,4 @@
-"""Models and integrators: the coupled robot-human-environment model (design.md 1).
+"""Models and integrators: the coupled robot-human-environment model (model.md §1).
 
 Public API:
 
@@ -6,7 +6,7 @@ Public API:
 - :func:`coupling_force`, :func:`environment_force`, :func:`accelerations`,
   :func:`system_matrices`, :func:`system_matrices_axes`: the model (sign convention in
   :func:`coupling_force`).
-- :func:`mode_of`, :func:`theta_of`: mode labels (design.md 1.1).
+- :func:`mode_of`, :func:`theta_of`: mode labels (model.md §1.1).
 - :func:`simulate`: batched fixed-step simulation (exact ZOH or RK4; switching).
 - :func:`simulate_axes`: n-axis (1-6) linear/wall simulation with a full coupling matrix.
 - :data:`SCENARIOS`: the built-in scenarios (step, Z23 Figs. 6-9).

@@ -1,8 +1,8 @@
-"""The coupled robot-human-environment model of one axis (design.md section 1).
+"""The coupled robot-human-environment model of one axis (model.md §1).
 
 The sign convention lives here and nowhere else: the coupling force on the robot is
 
-    F = -K_HR (x_R + x_H)                                   (design.md 1, Z23 eq. 4 read
+    F = -K_HR (x_R + x_H)                                   (model.md §1, Z23 eq. 4 read
                                                               with K_HR -> -K_HR)
 
 so that drag-and-drop (Mode II) moves along the applied force. Every other module calls
@@ -45,7 +45,7 @@ def check_environment(environment: str) -> str:
 
 
 def coupling_force(x_R, x_H, K_HR):
-    """Force of the hand-robot coupling on the robot, F = -K_HR (x_R + x_H) (design.md 1).
+    """Force of the hand-robot coupling on the robot, F = -K_HR (x_R + x_H) (model.md §1).
 
     x_H is measured opposite to x_R, so x_R + x_H is the coupling's stretch. The same F
     acts on the hand in the hand's own coordinate.
@@ -93,7 +93,7 @@ def accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p: CoupledParams,
 
     ``K_Rp, K_Rf`` are passed explicitly because a switched controller varies them in
     time (K_Rp = K_nor sin theta, K_Rf = K_nor cos theta). The force sensor on the robot
-    measures the sum of the hand's and the environment's forces (design.md 1.4); the hand
+    measures the sum of the hand's and the environment's forces (model.md §1.4); the hand
     feels only the coupling.
 
     **Arguments:**
@@ -123,7 +123,7 @@ def accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p: CoupledParams,
 
 
 def stiffness_damping(p: CoupledParams, environment: str = "none"):
-    """Entries of S and D (design.md 1), with a ``spring`` environment through the sensor.
+    """Entries of S and D (model.md §1), with a ``spring`` environment through the sensor.
 
     S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR], [K_Hf K_HR, K_Hp + K_Hf K_HR]] and
     D = diag(K_Rd + K_Rf D_RE, K_Hd), with K_RE = D_RE = 0 unless ``"spring"``.
@@ -147,7 +147,7 @@ def stiffness_damping(p: CoupledParams, environment: str = "none"):
 
 
 def system_matrices(p: CoupledParams, environment: str = "none"):
-    """(A, E) of the linear model Xdot = A X + E X_r + e for one point (design.md 1).
+    """(A, E) of the linear model Xdot = A X + E X_r + e for one point (model.md §1).
 
     A = [[0, I], [-S, -D]] with S = [[K_Rp + K_Rf (K_HR + K_RE), K_Rf K_HR],
     [K_Hf K_HR, K_Hp + K_Hf K_HR]] and D = diag(K_Rd + K_Rf D_RE, K_Hd); the ``spring``
@@ -235,7 +235,7 @@ def theta_of(K_Rp, K_Rf):
 
 
 def mode_of(K_Rp, K_Rf, eps):
-    """Mode label 1-4 of a gain pair by its switch angle (design.md 1.1); 0 if undefined.
+    """Mode label 1-4 of a gain pair by its switch angle (model.md §1.1); 0 if undefined.
 
     Bands of theta = atan2(K_Rp, K_Rf): II [0, eps), III [eps, pi/2 - eps),
     I [pi/2 - eps, pi/2), IV [pi/2, pi). The I/IV seam theta = pi/2 (K_Rf = 0 exactly) is

@@ -86,7 +86,7 @@ PARAMETERS: dict[str, ParamSpec] = {
         _p("theta_III", _PI / 4, "theta_mod used in Mode III", "rad", lo=0.0, hi=_PI,
            group="switch"),
         _p("theta_IV", 1.75, "theta_mod used in Mode IV", "rad", lo=0.0, hi=_PI, group="switch"),
-        _p("K_nor_switch", 10.0, "K_nor of the switched control law (design 1.5)", "1/s^2",
+        _p("K_nor_switch", 10.0, "K_nor of the switched control law (model.md §1.5)", "1/s^2",
            lo=0.0, group="switch"),
         _p("T_switch", 0.0, "fuzzy switch ramp duration T (0: hard switch)", "s", lo=0.0,
            group="switch"),
@@ -205,7 +205,7 @@ def _pytree(cls):
 @_pytree
 @dataclasses.dataclass(frozen=True)
 class CoupledParams:
-    """Parameters of one axis of the coupled model (design.md section 1).
+    """Parameters of one axis of the coupled model (model.md §1).
 
     Leaves may be Python floats or arrays of a common (broadcastable) shape, so one
     object describes one point or a whole batch. Build with :meth:`create`, which
@@ -257,7 +257,7 @@ class CoupledParams:
 @_pytree
 @dataclasses.dataclass(frozen=True)
 class SwitchRules:
-    """The switching supervisor's data (design.md section 1.5): rule switches, thresholds,
+    """The switching supervisor's data (model.md §1.5): rule switches, thresholds,
     hysteresis, the mode angles and the fuzzy ramp duration ``T_switch``."""
 
     mode0: Any

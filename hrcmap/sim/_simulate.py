@@ -1,4 +1,4 @@
-"""Batched fixed-step simulation of the coupled model (design.md 1, 1.4, 1.5).
+"""Batched fixed-step simulation of the coupled model (model.md §1, §1.4, §1.5).
 
 Two integrators, both float64, one ``lax.scan`` over time, ``vmap`` over points:
 
@@ -324,9 +324,9 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     - `rules`: :class:`SwitchRules` (only used with ``switched=True``; defaults otherwise);
       also carries ``diverge_bound``.
     - `duration`, `dt`: span and fixed step in seconds; `duration` must be whole steps.
-    - `environment`: ``"none"``, ``"spring"`` or ``"wall"`` (design.md 1.4).
+    - `environment`: ``"none"``, ``"spring"`` or ``"wall"`` (model.md §1.4).
     - `integrator`: ``"auto"``, ``"exact"`` (linear, unswitched only) or ``"rk4"``.
-    - `switched`: run the supervisor of design.md 1.5 (theta from the rules, not K_Rp/K_Rf).
+    - `switched`: run the supervisor of model.md §1.5 (theta from the rules, not K_Rp/K_Rf).
     - `decimate`: steps between stored samples (must divide the step count); default keeps
       at least 200 samples. Divergence is checked, and the trajectory stored, per sample.
     - `trajectory`: also return the stored samples.

@@ -1,4 +1,4 @@
-"""The mode-switching supervisor and the fuzzy ramp (design.md 1.5, Z23 section 3).
+"""The mode-switching supervisor and the fuzzy ramp (model.md §1.5, Z23 section 3).
 
 The supervisor is a sampled-data controller: it reads the sensor at the start of every
 integration step, may change the target mode, and holds its decision over the step. All
@@ -15,10 +15,10 @@ one having the final say: workspace limit, task requirement, force requirement, 
 - **safety**: on a rising crossing |F_s| > F_safe the robot softens one step
   (IV -> III, I -> III, III -> II); the rule re-arms once |F_s| < F_safe - safety_hyst.
 
-F_s = F + F_E is what the robot's force sensor measures (design.md 1.4).
+F_s = F + F_E is what the robot's force sensor measures (model.md §1.4).
 
 Fuzzy switch: on every change theta ramps linearly from its current value to the new
-mode's angle over ``T_switch`` (design.md 1.5); a change during a ramp starts from where
+mode's angle over ``T_switch`` (model.md §1.5); a change during a ramp starts from where
 the ramp is, so theta(t) is continuous. ``T_switch = 0`` is a hard switch.
 """
 
@@ -51,7 +51,7 @@ def initial_state(rules: SwitchRules) -> SupervisorState:
 
 
 def theta_at(state: SupervisorState, t, rules: SwitchRules):
-    """theta(t) = theta_from + clip((t - t_s)/T, 0, 1) (theta_to - theta_from) (design 1.5)."""
+    """theta(t) = theta_from + clip((t - t_s)/T, 0, 1) (theta_to - theta_from) (model.md §1.5)."""
     _, th0, th1, ts, *_ = state
     # 1/T, with a hard switch (T = 0) as an instant ramp: frac = 1 for any t > t_s (and
     # supervise() itself returns the new angle at t = t_s). No division per step.

@@ -1,8 +1,8 @@
-"""The UR5 speed-control law, defined once (design.md 1.6; Z23 eq. 33).
+"""The UR5 speed-control law, defined once (model.md §1.6; Z23 eq. 33).
 
     u = -K_Rp (xi - xi_r) - d xi' + K_Rf f,      d >= 0
 
-in hrcmap's sign convention (design.md 1: the position term restores, the force term
+in hrcmap's sign convention (model.md §1: the position term restores, the force term
 moves along the push, the velocity term damps). u is a Cartesian velocity command, K_Rp
 in 1/s, K_Rf in m/(N s), d dimensionless. :func:`velocity_command` is the law itself;
 the sampled-data certificates (:mod:`hrcmap.analysis._lmi_sampled`) take its
@@ -20,7 +20,7 @@ __all__ = ["velocity_command", "velocity_law_coefficients", "velocity_law_matric
 
 
 def velocity_command(K_Rp, K_Rf, d, x, x_r, xdot, f):
-    """The speed-control law u = -K_Rp (x - x_r) - d x' + K_Rf f (design.md 1.6, Z23 eq. 33).
+    """The speed-control law u = -K_Rp (x - x_r) - d x' + K_Rf f (model.md §1.6, Z23 eq. 33).
 
     **Arguments:** (scalars or broadcastable arrays)
 
@@ -29,7 +29,7 @@ def velocity_command(K_Rp, K_Rf, d, x, x_r, xdot, f):
     - `d`: dimensionless damping gain on the measured velocity, d >= 0 (0: none).
     - `x`, `x_r`: measured position and its reference (m).
     - `xdot`: measured velocity (m/s); for a UR5 in practice the previous command.
-    - `f`: measured (tared) interaction force (N), sign of design.md 1.
+    - `f`: measured (tared) interaction force (N), sign of model.md §1.
 
     **Returns:** the velocity command u (m/s), of the broadcast shape.
     """
@@ -39,7 +39,7 @@ def velocity_command(K_Rp, K_Rf, d, x, x_r, xdot, f):
 def velocity_law_coefficients(K_Rp, K_Rf, d, K_HR, b_HR=0.0, K_RE=0.0, D_RE=0.0):
     """Coefficients of :func:`velocity_command` on [x_R, x_H, v_H, v_R] when the sensor
     reads f = -K_HR (x_R + x_H) - b_HR (v_R + v_H) - K_RE x_R - D_RE v_R (the hand's
-    coupling with grip damping, design.md 1, plus a spring environment, Z23 eq. 15), at
+    coupling with grip damping, model.md §1, plus a spring environment, Z23 eq. 15), at
     x_r = 0. Obtained by evaluating the law on unit states, so it is the law itself.
 
     **Arguments:** `K_Rp`, `K_Rf`, `d` as :func:`velocity_command`; `K_HR` coupling
@@ -65,7 +65,7 @@ def velocity_law_matrices(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR, b_HR=0.0, K_
     (an algebraic loop, solved exactly):
     v_R (1 + d + K_Rf (b + D_RE)) = -(K_Rp + K_Rf (K_HR + K_RE)) x_R - K_Rf K_HR x_H
     - K_Rf b v_H; the hand follows Z23 eq. 3, v_H' = -K_Hp x_H - K_Hd v_H + K_Hf F with
-    F = -K_HR (x_R + x_H) - b (v_R + v_H) (design.md 1's sign convention); references
+    F = -K_HR (x_R + x_H) - b (v_R + v_H) (model.md §1's sign convention); references
     omitted.
 
     **Arguments:** (scalars or broadcastable arrays)
@@ -74,7 +74,7 @@ def velocity_law_matrices(K_Rp, K_Rf, K_Rd, K_Hp, K_Hd, K_Hf, K_HR, b_HR=0.0, K_
     - `K_Rf`: the law's force gain (m/(N s)); negative in Mode IV.
     - `K_Rd`: the law's dimensionless damping gain d >= 0 on the measured velocity.
     - `K_Hp`, `K_Hd`, `K_Hf`: the hand's stiffness (1/s^2), damping (1/s) and force gain
-      (1/kg) of design.md eq. 3.
+      (1/kg) of Z23 eq. 3 (model.md §1).
     - `K_HR`: stiffness of the hand-robot coupling (N/m).
     - `b_HR`: damping of the hand's grip (N s/m); default 0, none in the loop.
     - `K_RE`, `D_RE`: a spring environment on the robot, seen by the force sensor (N/m,

@@ -1,4 +1,4 @@
-"""The event-controlled online trajectory generator of [J14] (design.md section 2).
+"""The event-controlled online trajectory generator of [J14] (model.md §2).
 
 A force-threshold automaton turns a human's push into a smooth, bounded velocity:
 
@@ -8,7 +8,7 @@ A force-threshold automaton turns a human's push into a smooth, bounded velocity
       |                          v                            v
       +-----(t - t0 >= eps_f)-- fall <------------------------+
 
-The speed follows the quintic (minimum-jerk) profile of design.md section 2,
+The speed follows the quintic (minimum-jerk) profile of model.md §2,
 
     V_p(t) = V_i + (V_f - V_i) q(s),   q(s) = 10 s^3 - 15 s^4 + 6 s^5,   s = (t - t0)/T,
 
@@ -17,7 +17,7 @@ stop and V0 in cruise. The velocity is V_p times the unit vector of the force, s
 collinear with the push (theta_h = atan2(F_y, F_x)); the position is its explicit-Euler
 integral and the acceleration its backward difference, as in [J14].
 
-Choices that are ours (the paper is silent; design.md asks for them to be written down):
+Choices that are ours (the paper is silent; model.md §2.1–2.2 lists them too):
 
 - **Hysteresis.** Two thresholds on |F|: rise starts at |F| >= ``f_th_up``, fall at
   |F| < ``f_th_down`` <= ``f_th_up``. With ``f_th_down == f_th_up`` this is the paper's
@@ -142,7 +142,7 @@ def validate_params(params: OTGParams, dt: float | None = None, prefix: str = "o
 
 
 def quintic(s):
-    """q(s) = 10 s^3 - 15 s^4 + 6 s^5 on `s` clipped to [0, 1] (design.md 2).
+    """q(s) = 10 s^3 - 15 s^4 + 6 s^5 on `s` clipped to [0, 1] (model.md §2).
 
     q(0) = 0, q(1) = 1 and q', q'' vanish at both ends (zero velocity change rate and zero
     jerk-free start/end of the speed's derivative).

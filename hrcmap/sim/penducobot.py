@@ -1,10 +1,10 @@
-r"""The penducobot of [J14]: an actuated arm carrying a hanging pendulum (design.md 2).
+r"""The penducobot of [J14]: an actuated arm carrying a hanging pendulum (model.md §2).
 
 **Geometry.** Joint O at the origin; the arm (uniform bar, mass m, length L) makes the
 angle theta with the horizontal; joint A sits at distance l along the arm; the pendulum
 is a massless bar with a point mass mu at distance h from A, at the absolute angle alpha
 (alpha = 3 pi/2 hangs straight down). The passive angle of the paper is
-phi = alpha - theta - 3 pi/2 (design.md: alpha = theta + phi + 3 pi/2), so the pendulum
+phi = alpha - theta - 3 pi/2 (model.md §2.3: alpha = theta + phi + 3 pi/2), so the pendulum
 hangs when phi = -theta. Generalised coordinates q = [theta, alpha].
 
 **Lagrangian.** The mass point is at l (cos th, sin th) + h (cos al, sin al), its velocity
@@ -24,7 +24,7 @@ xi = cos(th - al), eta = sin(th - al):
   row theta: J_ath eta al'^2, row alpha: -J_ath eta th'^2, i.e.
   C = [[0, J_ath al' eta], [-J_ath th' eta, 0]] (and M' - 2C is skew-symmetric).
 
-Friction (design.md): W_f = [C_fA + C_fO, -C_fA], C_fO = -f_O th', C_fA = f_A (al' - th')
+Friction (model.md §2.3): W_f = [C_fA + C_fO, -C_fA], C_fO = -f_O th', C_fA = f_A (al' - th')
 (viscous friction at O and in the relative joint A). Dynamics:
 M q'' + C q' + g = [tau, 0] + W_f.
 
@@ -40,7 +40,7 @@ linearisation is controllable at every th0 (the paper's claim). Without friction
 first equation reads J_ath xi0 s^2 = 0: lost exactly when xi0 = -sin th0 = 0, the arm
 horizontal. :func:`uncontrollable_thetas` returns the critical th0 in closed form.
 
-**Coordinates and LQR frames** (design.md 2). The state deviations y = (th, al, th', al')
+**Coordinates and LQR frames** (model.md §2). The state deviations y = (th, al, th', al')
 map to the stated frame x = (th, phi, th', phi') = Pi y, Pi = [[1, 0], [-1, 1]] per pair,
 and to the paper's frame w = Pi^-1 y = (th, th + al, th', th' + al'). ``frame="stated"``
 (default) applies Q to x, as the paper's text says; ``frame="paper"`` applies Q to w, which
@@ -54,7 +54,7 @@ pendulum hanging, alpha_d = 3 pi/2 (phi_d = -theta_d). The feed-forward is the i
 dynamics of the actuated row on that reference,
 tau_ff = J_th th_d'' + gam_th g cos th_d + (f_O + f_A) th_d', and the feedback
 u = -K_x (x - x_d) uses the gain designed at th0 (not rescheduled). By default the hand's
-torque L F_h is not applied to the arm (the model of design.md has no such input: the push
+torque L F_h is not applied to the arm (the model of model.md §2.3 has no such input: the push
 only commands the OTG); ``push_torque=True`` adds it. The controller is continuous (it is
 evaluated in every Runge-Kutta stage) while the reference is held over a step. The
 linearised plant is the autodiff Jacobian at the design equilibrium driven by the same
@@ -163,7 +163,7 @@ def validate_params(p: PenducobotParams, prefix: str = "penducobot") -> Penducob
 
 
 def inertias(p: PenducobotParams):
-    """(J_theta, J_alpha_theta, J_alpha, gamma_theta, gamma_alpha) of `p` (design.md 2)."""
+    """(J_theta, J_alpha_theta, J_alpha, gamma_theta, gamma_alpha) of `p` (model.md §2)."""
     J_th = p.m * p.L**2 / 3.0 + p.mu * p.l**2
     J_ath = p.mu * p.l * p.h
     J_al = p.mu * p.h**2  # from the Lagrangian (module docstring)
@@ -173,14 +173,14 @@ def inertias(p: PenducobotParams):
 
 
 def mass_matrix(q, p: PenducobotParams):
-    """M(q) (2, 2) of design.md 2 at `q` = (theta, alpha) for parameters `p`."""
+    """M(q) (2, 2) of model.md §2 at `q` = (theta, alpha) for parameters `p`."""
     J_th, J_ath, J_al, _, _ = inertias(p)
     xi = jnp.cos(q[0] - q[1])
     return jnp.array([[J_th, J_ath * xi], [J_ath * xi, J_al]])
 
 
 def coriolis_matrix(q, qd, p: PenducobotParams):
-    """C(q, q') (2, 2) of design.md 2: [[0, J_ath al' eta], [-J_ath th' eta, 0]].
+    """C(q, q') (2, 2) of model.md §2: [[0, J_ath al' eta], [-J_ath th' eta, 0]].
 
     `q` = (theta, alpha), `qd` their rates, `p` the parameters.
     """
@@ -236,7 +236,7 @@ def energy(y, p: PenducobotParams):
 
 
 def phi_of(theta, alpha):
-    """phi = `alpha` - `theta` - 3 pi/2 (design.md: alpha = theta + phi + 3 pi/2)."""
+    """phi = `alpha` - `theta` - 3 pi/2 (model.md §2.3: alpha = theta + phi + 3 pi/2)."""
     return alpha - theta - _HANG
 
 
@@ -317,7 +317,7 @@ def linearize(theta0: float = -math.pi / 4, p: PenducobotParams = PenducobotPara
 
     **Returns:** ``(A, B)`` numpy float64, shapes (4, 4), (4, 1); state order FRAMES[frame],
     input the deviation of the arm torque from tau0. (The paper's printed eq. 8 is wrong
-    in several entries: design.md 2.)
+    in several entries: model.md §2.)
     """
     _check_frame(frame)
     y0, tau0 = equilibrium(theta0, p, branch)
@@ -424,7 +424,7 @@ def uncontrollable_thetas(p: PenducobotParams = PenducobotParams(),
 
 # --------------------------------------------------------------------------- LQR
 
-#: The paper's two weightings (design.md 2): (Q diagonal, R).
+#: The paper's two weightings (model.md §2): (Q diagonal, R).
 PAPER_WEIGHTS = {
     1: ((1.0, 1e-11, 1e-8, 1e-1), 1e-9),  # balances theta and phi tracking
     2: ((1e4, 1e-6, 1e-3, 1e-3), 1e-9),  # favours theta
@@ -439,7 +439,7 @@ class LQRDesign:
     (Riccati solution) are in the frame's coordinates; ``eigenvalues`` are those of the
     closed loop A - B K (coordinate-free). :attr:`K_as_printed` is the quantity to set
     beside the paper's printed gains: the feedback on J14's stated coordinates, in its
-    printed order (th, th', phi, phi') (design.md 2, "Which coordinates Q weights").
+    printed order (th, th', phi, phi') (model.md §2, "Which coordinates Q weights").
     """
 
     frame: str
@@ -521,7 +521,7 @@ def lqr(Q=PAPER_WEIGHTS[1][0], R: float = PAPER_WEIGHTS[1][1], frame: str = "sta
 
     **Arguments:**
 
-    - `Q`: the four diagonal weights of the frame's state (design.md 2; the paper's
+    - `Q`: the four diagonal weights of the frame's state (model.md §2; the paper's
       weightings are :data:`PAPER_WEIGHTS`).
     - `R`: the torque weight (> 0).
     - `frame`: ``"stated"`` (Q on (th, phi, th', phi'), the paper's text, default) or

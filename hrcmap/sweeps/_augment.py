@@ -95,20 +95,20 @@ def _marker_record(path: Path) -> dict:
 def certify_run(run_dir: str | Path, periods=None, law: str = "acceleration",
                 progress: bool = True) -> xr.Dataset:
     """Add per-point certificates to a run: ``certified``, ``decay_rate`` and, with
-    `periods`, ``max_stable_period`` (design.md 3; :func:`hrcmap.analysis.certify_points`).
+    `periods`, ``max_stable_period`` (model.md §3; :func:`hrcmap.analysis.certify_points`).
 
     **Arguments:**
 
     - `run_dir`: a complete coupled-model run.
     - `periods`: increasing candidate sample periods (s), or None for continuous time only.
     - `law`: ``"acceleration"`` (Z23 eq. 2 held over a period) or ``"velocity"`` (the UR5
-      speed law of design.md 1.6) for the sampled-data model.
+      speed law of model.md §1.6) for the sampled-data model.
     - `progress`: show a progress bar.
 
     **Returns:** the run's dataset with the new variables.
     """
     variables = {
-        "certified": ("bool", "", "a float64-verified Lyapunov certificate exists (design 3)"),
+        "certified": ("bool", "", "a float64-verified Lyapunov certificate exists (model.md §3)"),
         "decay_rate": ("float64", "1/s", "certified decay rate alpha (NaN: not certified)"),
     }
     if periods is not None:

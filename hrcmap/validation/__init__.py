@@ -1,4 +1,4 @@
-"""Validation of the reduced model on a simulated UR5 in MuJoCo (design.md sections 1.6, 4).
+"""Validation of the reduced model on a simulated UR5 in MuJoCo (model.md §1.6, §4).
 
 Public API:
 
@@ -8,7 +8,7 @@ Public API:
   community UR5 (``ur5-description``, the ``ur5`` extra) is
   :func:`._ur5_description.build_description`, its URDF :func:`urdf_path`.
 - :class:`OSCController`, :class:`VelocityController`, :class:`Ur5Rig`: the two controllers
-  (design.md eq. 2 by computed torque; the speed-control law of section 1.6) and the loop.
+  (Z23 eq. 2 by computed torque; the speed-control law of model.md §1.6) and the loop.
 - :class:`SimHand`, :class:`ForceSensor`: the human arm of eq. 3 and the flange sensor.
 - :func:`wall_mjcf`, :func:`peg_hole_mjcf`, :data:`CONTACT`: environments with contact.
 - :func:`validate_point`, :func:`validate_run`, :func:`load_run`, :func:`run_config`,

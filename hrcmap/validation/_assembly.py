@@ -1,8 +1,8 @@
-"""The two UR5 experiments of Z23 section 5 (design.md 1.6) as mode-switch workflows.
+"""The two UR5 experiments of Z23 section 5 (model.md §1.6) as mode-switch workflows.
 
 Both run the speed-control law (:class:`._controllers.VelocityController`, Z23 eq. 33,
 500 Hz by default) on the UR5 in MuJoCo, with a scripted human and the switching rules
-of design.md 1.5 written out as the phases of a state machine. Every number below is a
+of model.md §1.5 written out as the phases of a state machine. Every number below is a
 choice of hrcmap's (the paper does not give them) and is stated in the README.
 
 **Servo and payload.** The joint velocity servos are 10x softer here than for point
@@ -34,7 +34,7 @@ towards the centre. Phases:
    5 mm of the spot. The admittance is low because the 2 kg beam hangs beyond the
    sensor: the sampled velocity law sees its inertia, loop gain about K_Rf m / T, and
    chatters for K_Rf above about 1e-3 m/(N s) at 500 Hz (the same effect as the hand's
-   damping, design.md 1.6);
+   damping, model.md §1.6);
 5. ``transport`` - Mode I to the *estimated* hole centre, which is off by (0.3, -0.2) mm
    (the UR5's absolute accuracy is about 0.2 mm), and down to 5 mm above the hole;
 6. ``insert`` - Mode III with the insertion laws (Z23 eqs. 35-37): in x, y compliance
@@ -116,8 +116,8 @@ def beam_insertion(clearance: float = CLEARANCE, *, rate: int = 500, t_max: floa
                    chamfer: float = CHAMFER) -> dict:
     """Pick up, drag, transport and insert the 2 kg beam (module docstring).
 
-    The support-beam experiment of design.md section 1.6 (Z23 section 5) under the
-    velocity law, with the switching rules of section 1.5 as its phases.
+    The support-beam experiment of model.md §1.6 (Z23 section 5) under the
+    velocity law, with the switching rules of model.md §1.5 as its phases.
 
     **Arguments:**
 
@@ -342,8 +342,8 @@ def pin_press(*, rate: int = 500, F_req: float = 80.0, k_fit: float = 8000.0,
               c_fit: float = 200.0, t_max: float = 20.0, robot: str = "ur5-light") -> dict:
     """Interference-fit pin pushed in Mode IV to `F_req`, then Mode I (module docstring).
 
-    The pin experiment of design.md section 1.6 (Z23 section 5): the force-requirement
-    rule of section 1.5 switches IV -> I.
+    The pin experiment of model.md §1.6 (Z23 section 5): the force-requirement
+    rule of model.md §1.5 switches IV -> I.
 
     **Arguments:**
 
@@ -421,7 +421,7 @@ def run_assembly(out_dir, *, rate: int = 500, clearance: float = CLEARANCE,
     when MuJoCo warned, ``OUT/MUJOCO_LOG.TXT``; each through a temporary file renamed over
     its name (:mod:`hrcmap._io`), after the output folder was checked.
 
-    The two UR5 experiments of design.md section 1.6, run in MuJoCo (section 4).
+    The two UR5 experiments of model.md §1.6, run in MuJoCo (§4).
 
     **Arguments:**
 

@@ -1,4 +1,4 @@
-"""UR5 controllers computed once per control tick (design.md eq. 2 and section 1.6).
+"""UR5 controllers computed once per control tick (Z23 eq. 2 and model.md §1.6).
 
 Both controllers act on the tool-centre point ``tcp``; each of the three Cartesian axes
 x, y, z (world frame) has its own gains (K_Rp, K_Rf, K_Rd), set from a mode angle through
@@ -9,7 +9,7 @@ The gains are plain arrays that a mode-switch workflow may change between ticks.
 **(a) Operational-space computed torque** (:class:`OSCController`), realising Z23 eq. 2
 per axis,
 
-    a_j = -K_Rp,j (x_j - x_r,j) - K_Rd,j x_j' + K_Rf,j f_j            (design.md eq. 2)
+    a_j = -K_Rp,j (x_j - x_r,j) - K_Rd,j x_j' + K_Rf,j f_j            (Z23 eq. 2, model.md §1)
     tau = M J^-1 (a - J' q') + h - J_ft^T w,
 
 where f is the tared sensor force plus the tool's inertia m_tool a (the previous tick's
@@ -23,7 +23,7 @@ by the measured one, so that only K_Rf F remains. Orientation: a_rot = K_rot e_R
 D_rot omega. Held axes use K_Rp = 400 1/s^2, K_Rd = 40 1/s, K_Rf = 0.
 
 **(b) Velocity commands** (:class:`VelocityController`), the UR5 experiments' speed
-control (Z23 eq. 33 with design.md's sign convention, so that the position term
+control (Z23 eq. 33 in model.md §1's sign convention, so that the position term
 restores, the force term moves along the push and the velocity term damps; the law is
 :func:`hrcmap.sim._velocity_law.velocity_command`, the one the sampled-data certificates
 use):
@@ -105,12 +105,12 @@ VEL_HOLD = 20.0
 def axis_gains(K_nor, theta_mod):
     """(K_Rp, K_Rf) of a mode angle: K_nor sin(theta), K_nor cos(theta) (Z23 eq. 6).
 
-    The parametrisation of design.md section 1.1 (modes I-IV by the angle).
+    The parametrisation of model.md §1.1 (modes I-IV by the angle).
 
     **Arguments:**
 
     - `K_nor`: the gain norm, scalar or array; its unit is that of the law the gains are
-      for (eq. 2: K_Rp in 1/s^2, K_Rf in 1/kg; the velocity law of section 1.6: 1/s and
+      for (eq. 2: K_Rp in 1/s^2, K_Rf in 1/kg; the velocity law of model.md §1.6: 1/s and
       m/(N s)).
     - `theta_mod`: the mode angle (rad), scalar or array broadcastable with `K_nor`.
 
@@ -206,7 +206,7 @@ class _Cartesian:
         self.v_r = np.zeros(3)        # reference slope
 
     def set_axis(self, axis: int, *, K_Rp=None, K_Rf=None, K_Rd=None, x_r=None, v_r=None):
-        """Set one axis' gains / reference (K_Rp, K_Rf as of design.md eq. 2)."""
+        """Set one axis' gains / reference (K_Rp, K_Rf as of Z23 eq. 2, model.md §1)."""
         for name, val in (("K_Rp", K_Rp), ("K_Rf", K_Rf), ("K_Rd", K_Rd), ("x_r", x_r),
                           ("v_r", v_r)):
             if val is not None:
@@ -222,7 +222,7 @@ class _Cartesian:
 
 
 class OSCController(_Cartesian):
-    """Operational-space computed torque realising design.md eq. 2 per axis (module doc).
+    """Operational-space computed torque realising Z23 eq. 2 (model.md §1) per axis (module doc).
 
     **Arguments:** `x0`, `R0` (home tcp position and orientation), `mass_scale`, `rate`
     (Hz), `tool_length`. :meth:`torque` is called once per tick.

@@ -64,7 +64,7 @@ def wall_mjcf(x: float, *, y: float = 0.0, z: float = 0.3, thickness: float = 0.
               name: str = "wall") -> str:
     """A wall whose surface is the plane world-x = `x`, facing -x (the robot's side).
 
-    The wall is one environment box geom (design.md section 4) with the contact
+    The wall is one environment box geom (model.md §4) with the contact
     parameters of :data:`CONTACT`, 0.8 m by 0.8 m in y and z.
 
     **Arguments:**

@@ -1,4 +1,4 @@
-"""The simulated human hand and the force-torque sensor reading (design.md eqs. 3 and 1.4).
+"""The simulated human hand and the force-torque sensor reading (Z23 eq. 3, model.md §1 and §1.4).
 
 The hand is the human-arm model of Z23 eq. 3, integrated alongside MuJoCo with the
 physics timestep,
@@ -6,14 +6,14 @@ physics timestep,
     x_H'' = -K_Hp (x_H - x_Hr(t)) - K_Hd x_H' + K_Hf F,     x_Hr(t) = x_Hr + v_Hr t,
 
 with x_H measured opposite to the robot's axis, and coupled to the tool-centre point by
-the interaction spring of design.md section 1,
+the interaction spring of model.md §1,
 
     F = -K_HR (x_R + x_H) - b_HR (x_R' + x_H'),
 
 the force on the robot along the axis (the same F acts on the hand in its own
 coordinate). ``b_HR`` (default 0, so the reduced model is matched exactly) is the
 damping of the hand's grip: it puts the hand's damping into a velocity-commanded loop,
-where it makes the sampled law chatter (design.md 1.6; see :mod:`._controllers`).
+where it makes the sampled law chatter (model.md §1.6; see :mod:`._controllers`).
 
 The force is applied to the tool at the ``tcp`` site (MuJoCo ``xfrc_applied``, with the
 moment of the offset from the tool's centre of mass) and reaches the controller only
@@ -55,7 +55,7 @@ class SimHand:
         self.attached = attached
 
     def force(self, x_R: float, v_R: float) -> float:
-        """Force on the robot along its axis: design.md's F = -K_HR (x_R + x_H), plus grip
+        """Force on the robot along its axis: model.md §1's F = -K_HR (x_R + x_H), plus grip
         damping -b_HR (v_R + v_H)."""
         if not self.attached:
             return 0.0

@@ -1,4 +1,4 @@
-"""A UR5 as MJCF generated in code from its public DH parameters (design.md section 4).
+"""A UR5 as MJCF generated in code from its public DH parameters (model.md §4).
 
 No model file is downloaded: the kinematics are the standard (distal) DH table of the
 UR5, the link masses are the published ones, and the inertias are those of solid
@@ -68,7 +68,7 @@ TIMESTEP = 0.0005
 
 
 def dh_fk(q) -> np.ndarray:
-    """Flange pose (4x4 homogeneous) of the UR5 by its DH table (design.md section 4).
+    """Flange pose (4x4 homogeneous) of the UR5 by its DH table (model.md §4).
 
     **Arguments:**
 

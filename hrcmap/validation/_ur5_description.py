@@ -1,6 +1,6 @@
 """The community UR5: ROS-Industrial ``ur_description`` from ``example-robot-data`` in MuJoCo.
 
-The second robot of the validation (design.md section 4), beside hrcmap's own DH model
+The second robot of the validation (model.md §4), beside hrcmap's own DH model
 (:mod:`._ur5`, ``ur5-light``). Nothing is downloaded at run time: the URDF and its
 collision meshes come from the installed PyPI package ``example-robot-data`` (the ``ur5``
 extra, ``pip install 'hrcmap[ur5]'``), file ``robots/ur_description/urdf/ur5_robot.urdf``

@@ -1,8 +1,8 @@
-"""Validation of chosen sweep points on the simulated UR5 (design.md section 4).
+"""Validation of chosen sweep points on the simulated UR5 (model.md §4).
 
 For a point (a full set of model parameters) the same experiment is run twice: on the
 UR5 in MuJoCo (:class:`._controllers.Ur5Rig` with the simulated hand of
-:mod:`._hand`, axis x of the world) and on the reduced model of design.md section 1
+:mod:`._hand`, axis x of the world) and on the reduced model of model.md §1
 (the linear system X' = A X + E X_r(t) + e, integrated exactly by a matrix exponential).
 Both are summarised in the same way and compared.
 
@@ -323,7 +323,7 @@ def parse_points(text: str, ds, cfg=None) -> list[dict]:
 
 
 def pick_points(ds, cfg=None) -> list[tuple[str, dict]]:
-    """The ``auto`` choice of points (module docstring; design.md section 4: stable, near a
+    """The ``auto`` choice of points (module docstring; model.md §4: stable, near a
     boundary, unstable).
 
     **Arguments:**
@@ -440,7 +440,7 @@ def _ramp_velocity(p, env) -> float:
 
 
 def simulate_reduced(p: CoupledParams, t, x_R0=0.0, x_H0=0.0, environment="none") -> dict:
-    """The reduced model (design.md 1) from rest at (x_R0, x_H0), sampled at times `t`.
+    """The reduced model (model.md §1) from rest at (x_R0, x_H0), sampled at times `t`.
 
     Integrated exactly (matrix exponential of the system augmented by the ramp
     references x_Rr + v_Rr t, x_Hr + v_Hr t).
@@ -515,8 +515,8 @@ def simulate_mujoco(p: CoupledParams, duration: float, *, x_R0=0.0, x_H0=0.0,
     - `environment`: ``"none"``, ``"spring"`` or ``"wall"``: ``"spring"`` and ``"wall"``
       add the analytic force of :func:`hrcmap.sim._coupled.environment_force` (with p's
       K_RE, D_RE, x_Er) to the hand's at the tcp; no MuJoCo contact geom is added.
-    - `controller`: ``"osc"`` (computed torque, design.md eq. 2) or ``"velocity"`` (the
-      speed control of design.md section 1.6).
+    - `controller`: ``"osc"`` (computed torque, Z23 eq. 2, model.md §1) or ``"velocity"`` (the
+      speed control of model.md §1.6).
     - `rate`: control rate (Hz), a divisor of the 2000 Hz physics rate.
     - `mass_scale`: link-mass error of the controller's model (1: exact).
     - `noise_std`: standard deviation of the sensor's Gaussian force noise (N).
@@ -679,7 +679,7 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
                    duration=None, label="point", keep_runs=False, robot="ur5-light") -> dict:
     """Run one point on MuJoCo and on the reduced model; the ``validation.json`` record.
 
-    The comparison of design.md section 4: the verdict and the equilibrium force of the
+    The comparison of model.md §4: the verdict and the equilibrium force of the
     reduced model against the UR5's, with the tolerances of :data:`TOLERANCES`.
 
     **Arguments:**
@@ -756,7 +756,7 @@ def validate_point(point: dict, fixed: dict | None = None, *, controller="osc", 
 
 def velocity_chatter(loop_gains=(0.5, 1.5), *, K_Rf=0.1, rate=500, duration=1.0,
                      robot="ur5-light") -> list:
-    """Mode II under the velocity law with grip damping b_HR = gain / K_Rf (design 1.6).
+    """Mode II under the velocity law with grip damping b_HR = gain / K_Rf (model.md §1.6).
 
     The continuous model (:func:`._controllers.velocity_law_matrices`) is stable for every
     gain; the sampled law chatters (grows at the Nyquist frequency) above about 1.
@@ -921,7 +921,7 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     JSON, NaN and infinities as ``null``), ``OUT/point_<i>.png`` (both trajectories),
     ``OUT/frame.png`` (one rendered frame), ``OUT/summary.json`` (tolerances, render
     backend, the velocity law's chatter check) and, only when MuJoCo warned,
-    ``OUT/MUJOCO_LOG.TXT``. design.md section 4.
+    ``OUT/MUJOCO_LOG.TXT``. model.md §4.
 
     Everything is checked first (the run, the points and their values, the output
     folder); only then is OUT created. Each file is written to a temporary file in OUT and

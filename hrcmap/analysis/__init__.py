@@ -21,27 +21,6 @@ Certificates (design.md 3; re-verified in float64 independently of the solver):
 - :func:`verify_continuous`, :func:`verify_discrete`: the independent re-checks.
 """
 
-from ._lmi import (
-    CERTIFIED,
-    CERTIFIED_SCALED,
-    NOT_CERTIFIED,
-    SOLVER_FAILED,
-    Certificate,
-    arc_cover,
-    certify_matrices,
-    certify_point,
-    certify_points,
-    certify_region,
-    certify_robust,
-    common_lyapunov,
-    largest_certified_box,
-    largest_certified_interval,
-    mode_iv_limit,
-    verify_continuous,
-    verify_discrete,
-)
-from ._lmi_sampled import certify_sampled, max_stable_period, sampled_matrices
-from ._lmi_switch import certify_dwell, certify_switching, destabilizing_signal
 from ._stability import (
     ANALYSIS_VARIABLES,
     analyze,
@@ -56,6 +35,19 @@ from ._stability import (
     stiffness_damping,
 )
 
+# The certificate modules import cvxpy and scipy (about 0.3 s): loaded on first use, so
+# that an analysis-only sweep does not pay for them (PEP 562).
+_LAZY = {
+    **dict.fromkeys((
+        "CERTIFIED", "CERTIFIED_SCALED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate",
+        "arc_cover", "certify_matrices", "certify_point", "certify_points", "certify_region",
+        "certify_robust", "common_lyapunov", "largest_certified_box",
+        "largest_certified_interval", "mode_iv_limit", "verify_continuous", "verify_discrete",
+    ), "_lmi"),
+    **dict.fromkeys(("certify_sampled", "max_stable_period", "sampled_matrices"), "_lmi_sampled"),
+    **dict.fromkeys(("certify_dwell", "certify_switching", "destabilizing_signal"), "_lmi_switch"),
+}
+
 __all__ = [
     "CERTIFIED", "CERTIFIED_SCALED", "NOT_CERTIFIED", "SOLVER_FAILED", "Certificate", "arc_cover",
     "certify_matrices", "certify_point", "certify_points", "certify_region", "certify_robust",
@@ -66,3 +58,13 @@ __all__ = [
     "edge_crossing", "equilibrium", "hurwitz", "paper_criterion", "spectral_abscissa",
     "stiffness_damping",
 ]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

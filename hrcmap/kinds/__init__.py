@@ -12,24 +12,70 @@ Public API: :data:`KINDS`, :func:`get`, :func:`register`, :class:`Kind`, :class:
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Iterator, MutableMapping
+
 from .._errors import InputError, suggest
-from .admittance import Admittance
 from .base import CAPABILITIES, Kind, Output, ParamSpec
-from .coupled import Coupled
-from .linear import Linear
-from .otg import Otg
-from .penducobot import Penducobot
 
 __all__ = ["KINDS", "get", "register", "Kind", "Output", "ParamSpec", "CAPABILITIES"]
 
-#: The registry: name -> kind.
-KINDS: dict[str, Kind] = {
-    "coupled": Coupled(),
-    "admittance": Admittance(),
-    "linear": Linear(),
-    "otg": Otg(),
-    "penducobot": Penducobot(),
+#: Built-in kinds: name -> (module, class). A kind's module is imported when the kind is
+#: first used, so that a coupled sweep never pays for the penducobot's imports (scipy,
+#: control, matplotlib) nor ``hrcmap --help`` for any kind's.
+_BUILTIN = {
+    "coupled": ("coupled", "Coupled"),
+    "admittance": ("admittance", "Admittance"),
+    "linear": ("linear", "Linear"),
+    "otg": ("otg", "Otg"),
+    "penducobot": ("penducobot", "Penducobot"),
 }
+
+
+class _Registry(MutableMapping):
+    """name -> :class:`Kind`; built-in kinds are instantiated on first access."""
+
+    def __init__(self, builtin: dict[str, tuple[str, str]]):
+        self._lazy = dict(builtin)
+        self._kinds: dict[str, Kind] = {}
+        self._order = list(builtin)
+
+    def __getitem__(self, name: str) -> Kind:
+        if name not in self._kinds:
+            if name not in self._lazy:
+                raise KeyError(name)
+            module, cls = self._lazy[name]
+            self._kinds[name] = getattr(importlib.import_module(f"{__name__}.{module}"), cls)()
+        return self._kinds[name]
+
+    def __setitem__(self, name: str, kind: Kind) -> None:
+        self._lazy.pop(name, None)
+        self._kinds[name] = kind
+        if name not in self._order:
+            self._order.append(name)
+
+    def __delitem__(self, name: str) -> None:
+        if name not in self:
+            raise KeyError(name)
+        self._lazy.pop(name, None)
+        self._kinds.pop(name, None)
+        self._order.remove(name)
+
+    def __contains__(self, name) -> bool:  # no import for a membership test
+        return name in self._kinds or name in self._lazy
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(list(self._order))
+
+    def __len__(self) -> int:
+        return len(self._order)
+
+    def __repr__(self) -> str:
+        return f"KINDS({', '.join(self._order)})"
+
+
+#: The registry: name -> kind (a mapping; built-in kinds are imported on first access).
+KINDS: MutableMapping[str, Kind] = _Registry(_BUILTIN)
 
 
 def get(name, field: str = "model.kind") -> Kind:

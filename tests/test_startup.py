@@ -1,0 +1,115 @@
+"""Start-up pays only for what it uses: `hrcmap --help` and an analysis-only sweep import
+neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds.
+
+Each case runs the CLI in a fresh interpreter and lists ``sys.modules`` at exit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Modules an analysis-only run must not import (top-level packages or hrcmap modules).
+FORBIDDEN = ("cvxpy", "clarabel", "mujoco", "matplotlib", "control",
+             "hrcmap.kinds.otg", "hrcmap.kinds.penducobot", "hrcmap.sim.otg",
+             "hrcmap.sim.penducobot", "hrcmap.analysis._lmi", "hrcmap.reports",
+             "hrcmap.validation")
+
+_PROBE = textwrap.dedent("""
+    import json, sys
+    from hrcmap.cli import main
+    try:
+        main(sys.argv[1:])
+    except SystemExit as exc:
+        code = exc.code
+    else:
+        code = 0
+    print("MODULES=" + json.dumps(sorted(sys.modules)))
+    print("CODE=" + json.dumps(code))
+""")
+
+
+def _imported(*args: str, cwd: Path) -> tuple[list[str], object, str]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    proc = subprocess.run([sys.executable, "-c", _PROBE, *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+    lines = proc.stdout.splitlines()
+    mods = json.loads(next(ln for ln in lines if ln.startswith("MODULES="))[8:])
+    code = json.loads(next(ln for ln in lines if ln.startswith("CODE="))[5:])
+    return mods, code, proc.stdout + proc.stderr
+
+
+def _forbidden(mods: list[str]) -> list[str]:
+    return sorted(m for m in mods for f in FORBIDDEN if m == f or m.startswith(f + "."))
+
+
+def test_help_imports_nothing_heavy(tmp_path):
+    mods, code, out = _imported("--help", cwd=tmp_path)
+    assert code == 0, out
+    assert "Usage" in out
+    assert _forbidden(mods) == []
+    # --help does not even need the numerical stack.
+    assert not [m for m in mods if m.split(".")[0] in ("jax", "xarray", "zarr", "dask")]
+
+
+def test_analysis_sweep_imports_nothing_heavy(tmp_path):
+    cfg = tmp_path / "a.toml"
+    cfg.write_text(textwrap.dedent("""
+        [model]
+        K_Hp = 10.0
+        K_Hd = 50.0
+        K_Hf = 10.0
+        K_HR = 30.0
+        [sweep.K_Rp]
+        start = 0.0
+        stop = 10.0
+        num = 7
+        [sweep.K_Rf]
+        start = -5.0
+        stop = 10.0
+        num = 5
+    """))
+    mods, code, out = _imported("sweep", str(cfg), "--out", str(tmp_path / "run"), "--quiet",
+                                cwd=tmp_path)
+    assert code == 0, out
+    assert "hrcmap.analysis._stability" in mods  # the sweep really ran the analysis
+    assert _forbidden(mods) == []
+    ds = xr.open_zarr(tmp_path / "run" / "sweep.zarr", consolidated=False)
+    assert ds["stable"].shape == (7, 5)
+    assert np.isfinite(ds["spectral_abscissa"].values).all()
+
+
+def test_lazy_registry_and_analysis_api():
+    """The lazy registry and the lazy certificate names behave as the eager ones did."""
+    import hrcmap.analysis as an
+    from hrcmap.kinds import KINDS, Kind, get, register
+    from hrcmap.kinds.base import Kind as BaseKind
+
+    assert list(KINDS) == ["coupled", "admittance", "linear", "otg", "penducobot"]
+    assert "penducobot" in KINDS and "nope" not in KINDS and len(KINDS) == 5
+    assert get("coupled").name == "coupled" and isinstance(get("otg"), Kind)
+    assert get("coupled") is KINDS["coupled"]  # one instance per kind
+
+    class Tmp(BaseKind):
+        name = "tmp-startup"
+
+    try:
+        register(Tmp())
+        assert list(KINDS)[-1] == "tmp-startup" and isinstance(KINDS["tmp-startup"], Tmp)
+    finally:
+        del KINDS["tmp-startup"]
+    assert "tmp-startup" not in KINDS
+    from hrcmap.analysis._lmi import certify_points
+
+    assert an.certify_points is certify_points
+    assert set(an.__all__) <= set(dir(an)) | set(an._LAZY)

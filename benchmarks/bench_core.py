@@ -10,6 +10,11 @@ kernel is called once before it is timed; best of 3). Baselines:
   chosen so that its error against a tight reference is no larger than hrcmap's;
 - analysis: ``numpy.linalg.eigvals`` on a batch of 4x4 matrices (numpy's batched path);
 - memory: peak resident memory of a 10^7-point analysis sweep (subprocess).
+
+Issue 13 (``--only scale``): whole-process ``hrcmap --help`` and a 4e6-point analysis
+sweep against ``numpy.linalg.eigvals`` on the same points, ``--workers`` speed-up for
+analysis-only and simulated sweeps, Zarr write throughput by codec and chunk size, and
+the kernels beside the figures the issue quotes (and diffrax, where installed).
 """
 
 from __future__ import annotations
@@ -198,12 +203,232 @@ def bench_memory(side):
             "points_per_s_incl_storage": size / wall}
 
 
+
+# ------------------------------------------------------------------- scale (issue 13)
+
+#: Figures quoted by issue 13 (measured on this 2-core machine when it was filed).
+ISSUE13 = {
+    "exact_then": 1.47e8, "rk4_then": 7.4e7,  # hrcmap, point-steps/s, one core
+    "exact_c": 4.9e8, "rk4_c": 1.17e8,  # a plain C loop over the same ensemble, one core
+    "exact_target": 2e8, "rk4_target": 1e8,
+    "diffrax_tsit5": 1.9e6,  # vmapped Tsit5 at constant step, same ODE
+    "sweep_4e6_s": 4.9, "sweep_over_eigvals": 2.4,  # whole process, and its speed-up
+}
+
+_GRID = """
+[model]
+K_Hp = 10.0
+K_Hd = 50.0
+K_Hf = 10.0
+K_HR = 30.0
+K_Rd = 10.0
+x_Hr = 0.1
+[sweep.K_Rp]
+start = 0.0
+stop = 10.0
+num = {a}
+[sweep.K_Rf]
+start = -5.0
+stop = 10.0
+num = {b}
+{sim}
+"""
+
+
+def _hrcmap(*args, env=None):
+    """Wall time of a whole `hrcmap` process (interpreter start and imports included)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "hrcmap.cli", *map(str, args)], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    return time.perf_counter() - t0
+
+
+def _sweep(tmp, name, toml, *extra):
+    """(whole-process wall, the executor's own wall from the manifest) of one sweep."""
+    cfg = os.path.join(tmp, name + ".toml")
+    with open(cfg, "w") as fh:
+        fh.write(toml)
+    out = os.path.join(tmp, name + "-run")
+    wall = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra)
+    with open(os.path.join(out, "manifest.json")) as fh:
+        inner = json.load(fh)["last_session"]["wall_time_s"]
+    subprocess.run(["rm", "-rf", out], check=True)
+    return wall, inner
+
+
+def _eigvals_grid(a, b, block=1 << 18):
+    """numpy.linalg.eigvals verdicts on the same a x b grid as the sweep (time in s)."""
+    K_Rp, K_Rf = (v.ravel() for v in np.meshgrid(np.linspace(0, 10, a), np.linspace(-5, 10, b),
+                                                 indexing="ij"))
+    t0 = time.perf_counter()
+    for lo in range(0, K_Rp.size, block):
+        kp, kf = K_Rp[lo:lo + block], K_Rf[lo:lo + block]
+        A = np.zeros((kp.size, 4, 4))
+        A[:, 0, 2] = A[:, 1, 3] = 1.0
+        A[:, 2, 0] = -(kp + kf * 30.0)
+        A[:, 2, 1] = -kf * 30.0
+        A[:, 3, 0] = -300.0
+        A[:, 3, 1] = -310.0
+        A[:, 2, 2], A[:, 3, 3] = -10.0, -50.0
+        np.linalg.eigvals(A).real.max(axis=1)
+    return time.perf_counter() - t0
+
+
+def _zarr_writes(n=1 << 20):
+    """Points/s of writing the 12 analysis variables of `n` points, by codec and chunk size."""
+    import xarray as xr
+    import zarr.codecs as zc
+
+    from hrcmap.analysis._stability import ANALYSIS_VARIABLES
+    from hrcmap.kinds.coupled import _dtype
+    from hrcmap.sweeps._zarr import _FILL
+
+    rng = np.random.default_rng(5)
+    values = {}
+    for name in ANALYSIS_VARIABLES:
+        dt = _dtype(name)
+        # Maps are smooth: a sorted random field compresses like a real one.
+        raw = np.sort(rng.uniform(-5, 5, n))
+        values[name] = (raw > 0 if dt == "bool" else raw.astype(dt) if dt != "float64"
+                        else raw)
+    codecs = {"zstd-0 (default)": [zc.ZstdCodec(level=0)], "none": None,
+              "blosc-lz4-shuffle": [zc.BloscCodec(cname="lz4", clevel=5, shuffle="shuffle")],
+              "zstd-3": [zc.ZstdCodec(level=3)]}
+    rows = {}
+    for chunk in (1 << 16, 1 << 18, 1 << 20):
+        for label, comp in codecs.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                import dask.array as da
+
+                store = os.path.join(tmp, "s.zarr")
+                tmpl = xr.Dataset({k: ("p", da.full(n, _FILL[_dtype(k)], dtype=v.dtype,
+                                                    chunks=chunk)) for k, v in values.items()})
+                tmpl.to_zarr(store, mode="w", compute=False, consolidated=False,
+                             encoding={k: {"chunks": (chunk,), "compressors": comp}
+                                       for k in values})
+                t0 = time.perf_counter()
+                for lo in range(0, n, chunk):
+                    xr.Dataset({k: ("p", v[lo:lo + chunk]) for k, v in values.items()}).to_zarr(
+                        store, region={"p": slice(lo, lo + chunk)}, consolidated=False)
+                wall = time.perf_counter() - t0
+                size = sum(os.path.getsize(os.path.join(d, f))
+                           for d, _, fs in os.walk(store) for f in fs)
+            rows[f"{label}, {chunk} points/chunk"] = {"points_per_s": n / wall,
+                                                       "bytes_per_point": size / n}
+    return rows
+
+
+def _diffrax(n=4096, steps=1000, dt=1e-3):
+    """Point-steps/s of diffrax's vmapped Tsit5 at constant step (None if not installed)."""
+    try:
+        import diffrax
+    except ImportError:
+        return None
+    import jax
+    import jax.numpy as jnp
+
+    from hrcmap.sim import system_matrices
+
+    with jax.enable_x64(True):
+        p = grid_points(n, stable=True)
+        A, E, e = system_matrices(p)
+        A = jnp.asarray(np.broadcast_to(A, (n, 4, 4)))
+        b = jnp.asarray(np.broadcast_to(
+            np.einsum("...ij,...j->...i", E, np.stack([np.asarray(p.x_Rr) * np.ones(n),
+                                                      np.asarray(p.x_Hr) * np.ones(n)], -1))
+            + e, (n, 4)))
+
+        def one(A, b):
+            term = diffrax.ODETerm(lambda t, y, args: args[0] @ y + args[1])
+            return diffrax.diffeqsolve(term, diffrax.Tsit5(), 0.0, steps * dt, dt,
+                                       jnp.zeros(4), args=(A, b), max_steps=steps + 1).ys
+
+        f = jax.jit(jax.vmap(one))
+        t = best_of(lambda: jax.block_until_ready(f(A, b)), reps=2)
+    return n * steps / t
+
+
+def bench_scale(quick: bool, kernels: dict | None):
+    """Issue 13's figures: start-up, whole-process sweep vs numpy, workers, Zarr writes."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    res = {"cores": cores, "load_before": os.getloadavg()}
+    res["help_s"] = min(_hrcmap("--help") for _ in range(3))
+    side = 1000 if quick else 2000
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = _GRID.format(a=side, b=side, sim="")
+        res["analysis_points"] = side * side
+        res["analysis_whole_s"], res["analysis_inner_s"] = min(
+            (_sweep(tmp, "an", toml) for _ in range(2)), key=lambda r: r[0])
+        res["analysis_w1_whole_s"], res["analysis_w1_inner_s"] = _sweep(tmp, "an", toml,
+                                                                        "--workers", 1)
+        sim = "[simulate]\nduration = 2.0\ndt = 0.001\n"
+        a, b = (64, 32) if quick else (128, 64)
+        stoml = _GRID.format(a=a, b=b, sim=sim)
+        res["sim_points"] = a * b
+        res["sim_w1_s"] = _sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", 512)[1]
+        res["sim_wN_s"] = _sweep(tmp, "sim", stoml, "--chunk-points", 512)[1]
+    res["eigvals_s"] = _eigvals_grid(side, side)
+    res["zarr_writes"] = _zarr_writes(1 << (18 if quick else 20))
+    res["diffrax_point_steps_per_s"] = _diffrax()
+    res["kernels"] = kernels
+    res["load_after"] = os.getloadavg()
+    return res
+
+
+def print_scale(r):
+    q = ISSUE13
+    print("scale: %d cores, load average %.1f before, %.1f after (1 min)"
+          % (r["cores"], r["load_before"][0], r["load_after"][0]))
+    print("start-up: `hrcmap --help` %.2f s (whole process)" % r["help_s"])
+    n = r["analysis_points"]
+    print("analysis sweep, %.3g points, whole process: %.2f s (issue: %.1f s for 4e6), "
+          "numpy eigvals on the same points %.2f s: %.1fx faster (issue: %.1fx, target 5x)"
+          % (n, r["analysis_whole_s"], q["sweep_4e6_s"], r["eigvals_s"],
+             r["eigvals_s"] / r["analysis_whole_s"], q["sweep_over_eigvals"]))
+    print("analysis sweep incl. Zarr writes (executor only): %.3g points/s on %d workers, "
+          "%.3g on 1 (target 1e7): speed-up %.2fx"
+          % (n / r["analysis_inner_s"], r["cores"], n / r["analysis_w1_inner_s"],
+             r["analysis_w1_inner_s"] / r["analysis_inner_s"]))
+    print("simulated sweep (%d points, 2000 steps): %.2f s on 1 worker, %.2f s on %d: "
+          "speed-up %.2fx (target 1.8x on 2 cores)"
+          % (r["sim_points"], r["sim_w1_s"], r["sim_wN_s"], r["cores"],
+             r["sim_w1_s"] / r["sim_wN_s"]))
+    for label, z in r["zarr_writes"].items():
+        print("  zarr writes, %s: %.3g points/s, %.1f bytes/point"
+              % (label, z["points_per_s"], z["bytes_per_point"]))
+    k = r["kernels"]
+    if k:
+        for integ in ("exact", "rk4"):
+            print("kernel %s: %.3g point-steps/s = %.2fx the issue's %.3g, %.2fx its target "
+                  "%.3g, %.2fx the C loop's %.3g"
+                  % (integ, k[integ], k[integ] / q[f"{integ}_then"], q[f"{integ}_then"],
+                     k[integ] / q[f"{integ}_target"], q[f"{integ}_target"],
+                     k[integ] / q[f"{integ}_c"], q[f"{integ}_c"]))
+        d = r["diffrax_point_steps_per_s"]
+        if d:
+            print("diffrax Tsit5 (measured here): %.3g point-steps/s; hrcmap rk4 / diffrax %.0fx"
+                  % (d, k["rk4"] / d))
+        else:
+            print("diffrax not installed; the issue quotes %.3g point-steps/s for it: "
+                  "hrcmap rk4 / that %.0fx" % (q["diffrax_tsit5"], k["rk4"] / q["diffrax_tsit5"]))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", help="also write the figures to this file")
+    ap.add_argument("--only", choices=["all", "core", "scale"], default="all",
+                    help="core: the figures above; scale: issue 13's (start-up, workers, Zarr)")
     args = ap.parse_args()
     q = args.quick
+    if args.only == "scale":
+        k = bench_simulation(4096 if q else 16384, 1.0, 1e-3)
+        res = {"scale": bench_scale(q, k)}
+        print_scale(res["scale"])
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(res, fh, indent=2)
+        return
     res = {
         "simulation_point_steps_per_s": bench_simulation(4096 if q else 16384, 1.0 if q else 2.0,
                                                          1e-3),
@@ -232,6 +457,9 @@ def main():
                             m["points_per_s_incl_storage"]))
     print("this process peak RSS %.0f MB" % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                             / 1024))
+    if args.only == "all":
+        res["scale"] = bench_scale(q, s)
+        print_scale(res["scale"])
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=2)

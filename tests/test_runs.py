@@ -378,7 +378,7 @@ def test_full_or_read_only_disk_is_one_line_and_resumable(config, reference, tmp
 
     monkeypatch.setattr(_run, "write_chunk", failing)
     run = tmp_path / "run"
-    line = one_line_error(sweep(config, run))
+    line = one_line_error(sweep(config, run, "--workers", 1))  # one: the 3rd write is chunk 2
     assert os.strerror(code) in line and "sweep.zarr" in line
     assert len(list((run / "chunks").glob("*.done"))) == 2  # nothing marked that failed
     monkeypatch.setattr(_run, "write_chunk", real)

@@ -40,7 +40,8 @@ _PROBE = textwrap.dedent("""
 
 def _imported(*args: str, cwd: Path) -> tuple[list[str], object, str]:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
+        "JAX_COMPILATION_CACHE_DIR": str(cwd / "jax-cache")}  # not the user's cache
     proc = subprocess.run([sys.executable, "-c", _PROBE, *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
     lines = proc.stdout.splitlines()

@@ -11,6 +11,7 @@ error with a path (a full or read-only filesystem). A run that could not be comp
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 import click
@@ -85,8 +86,30 @@ for _name in _COMMAND_MODULES:
     cli.add_command(importlib.import_module(f"{__name__}.{_name}").command)
 
 
+def _compilation_cache() -> None:
+    """JAX's persistent compilation cache for the command line, unless the user set one.
+
+    Compiling the analysis and simulation kernels costs about 1-2 s per process, more
+    than a small sweep's compute; the cache (keyed by JAX on the program, the versions
+    and the machine) turns that into a read. Set before JAX is imported (it reads the
+    environment then); ``JAX_COMPILATION_CACHE_DIR=`` (empty) turns it off.
+    """
+    if "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(base, "hrcmap", "jax")
+    # JAX caches only programs that took >= 1 s to compile by default; ours take less.
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+
+
 def main(argv=None):
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    **Arguments:**
+
+    - `argv`: the arguments (default: ``sys.argv[1:]``).
+    """
+    _compilation_cache()
     try:
         cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)
     except KeyboardInterrupt:  # pragma: no cover - interactive

@@ -24,17 +24,28 @@ __all__ = ["command"]
 @click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
               show_default=True, help="local or dask")
 @click.option("--scheduler", default=None, help="Dask scheduler address (executor dask)")
+@click.option("--workers", type=int, default=None,
+              help="chunks computed at once by the local executor  [default: the cores]")
+@click.option("--tls-ca", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="CA certificate (PEM) for a tls:// --scheduler")
+@click.option("--tls-cert", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="this client's certificate (PEM) for a tls:// --scheduler")
+@click.option("--tls-key", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="this client's private key (PEM) for a tls:// --scheduler")
 @click.option("--allow-large", is_flag=True,
               help="start even if the estimated store is above 2 GB or the free space")
 @click.option("--quiet", is_flag=True, help="no progress bar")
 @click.option("--max-chunks", type=int, default=None, hidden=True)
-def command(config, example, out, sets, resume, chunk_points, executor, scheduler, allow_large,
-            quiet, max_chunks):
+def command(config, example, out, sets, resume, chunk_points, executor, scheduler, workers,
+            tls_ca, tls_cert, tls_key, allow_large, quiet, max_chunks):
     """Sweep the parameters of CONFIG.toml over their grid and store the maps.
 
     Writes RUN_DIR/sweep.zarr (an xarray Dataset, dimensions named after the swept
     parameters) and RUN_DIR/manifest.json. Interrupt at any time; --resume computes only
     the chunks that are missing.
+
+    A Dask scheduler runs whatever code it is sent: expose one beyond this machine only
+    with TLS (--scheduler tls://HOST:PORT with --tls-ca, --tls-cert, --tls-key).
     """
     from ..sweeps import example_text, load_config, parse_config, run_sweep
     from ..sweeps._config import apply_set
@@ -47,6 +58,7 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
         cfg = load_config(config, sets)
     ds = run_sweep(cfg, out, resume=resume, chunk_points=chunk_points, executor=executor,
                    scheduler=scheduler, progress=not quiet, max_chunks=max_chunks,
-                   allow_large=allow_large)
+                   allow_large=allow_large, workers=workers,
+                   tls={"ca": tls_ca, "cert": tls_cert, "key": tls_key})
     click.echo(f"wrote {Path(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
                f"({', '.join(cfg.dims)}), {len(ds.data_vars)} variables")

@@ -2,8 +2,8 @@
 
 Data flow: config -> chunk plan -> (per chunk) grid points -> kind evaluator -> region
 write + marker. Each chunk is an independent task :func:`run_chunk`; the local executor
-runs them in order in this process, the Dask executor submits them to a cluster whose
-workers share the run directory. The run format itself (markers, manifest, lock) is
+runs them on ``--workers`` threads of this process, the Dask executor submits them to a
+cluster whose workers share the run directory. The run format itself (markers, manifest, lock) is
 owned by :mod:`._runs`.
 """
 
@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -40,7 +41,8 @@ from ._runs import (
 )
 from ._zarr import create_store, open_store, write_chunk
 
-__all__ = ["ChunkPlan", "plan_chunks", "run_sweep", "run_chunk", "check_out_dir", "EXECUTORS"]
+__all__ = ["ChunkPlan", "plan_chunks", "run_sweep", "run_chunk", "check_out_dir",
+           "default_workers", "EXECUTORS"]
 
 EXECUTORS = ("local", "dask")
 
@@ -290,10 +292,23 @@ def _repair_markers(out: Path, cfg: SweepConfig, plan: ChunkPlan, manifest: dict
                                             | set(manifest.pop("augmented")))
 
 
+def default_workers() -> int:
+    """The local executor's default worker count: the cores this process may run on.
+
+    **Returns:** a positive integer (``os.sched_getaffinity`` where the platform has it,
+    else ``os.cpu_count()``).
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
 def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
               chunk_points: int | None = None, executor: str = "local",
               scheduler: str | None = None, progress: bool = True,
-              max_chunks: int | None = None, allow_large: bool = False):
+              max_chunks: int | None = None, allow_large: bool = False,
+              workers: int | None = None, tls: dict | None = None):
     """Run (or resume) a sweep into ``out``; returns the dataset (lazily opened).
 
     Holds the run directory's lock throughout; on resume every finished chunk's files
@@ -307,12 +322,19 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     - `chunk_points`: points per chunk (memory is set by this, not by the grid size);
       default depends on the kind. A resumed run keeps the chunking it started with.
     - `executor`: ``"local"`` or ``"dask"`` (`scheduler`: a ``distributed`` scheduler
-      address, connected to before anything is written; without one a local cluster is
-      started).
+      address, connected to before anything is written; without one a cluster is started
+      in this process, reachable from this machine only: in-process comms, its HTTP
+      endpoints on 127.0.0.1).
     - `progress`: show a progress bar on stderr.
     - `max_chunks`: stop after this many chunks (for tests of interruption).
     - `allow_large`: start a run whose estimated store exceeds the size limit or the free
       space (:func:`~hrcmap.sweeps._config.check_store_size`).
+    - `workers`: chunks computed at once by the local executor, in threads of this process
+      (JAX and the Zarr codecs release the GIL); default :func:`default_workers`. The store
+      is the same for any count: each chunk is computed and written by one thread.
+    - `tls`: TLS files for a remote `scheduler`, ``{"ca": path, "cert": path, "key": path}``
+      (a :class:`distributed.Security` with encryption required; the address must be
+      ``tls://``).
 
     Raises :class:`InputError` for bad input (nothing written) and
     :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten.
@@ -324,11 +346,19 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
         raise InputError("--chunk-points", "must be at least 1")
     if max_chunks is not None and max_chunks < 1:
         raise InputError("--max-chunks", "must be at least 1")
+    if workers is not None:
+        if executor != "local":
+            raise InputError("--workers", "only applies to the local executor; a Dask "
+                                          "cluster's size is set where its workers start")
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise InputError("--workers", f"must be a whole number of at least 1, got "
+                                          f"{workers!r}")
+    security = _security(tls, executor, scheduler)
     out = Path(out)
     fresh = check_out_dir(out, resume, cfg)
     if fresh:
         check_store_size(cfg, out, allow_large)
-    client, cluster = _connect(executor, scheduler)
+    client, cluster = _connect(executor, scheduler, security)
     try:
         out.mkdir(parents=True, exist_ok=True)
         with run_lock(out):
@@ -338,7 +368,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
             if max_chunks is not None:
                 todo = todo[:max_chunks]
             t0 = time.perf_counter()
-            points = _execute(out, cfg, plan, todo, client, progress)
+            points = _execute(out, cfg, plan, todo, client, progress,
+                              workers or default_workers())
             wall = time.perf_counter() - t0
             done = done_chunks(out, plan.count)
             if client is not None:
@@ -348,7 +379,9 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
                 "wall_time_s": manifest.get("wall_time_s", 0.0) + wall,
                 "last_session": {"chunks": len(todo), "points": points, "wall_time_s": wall,
                                  "points_per_second": points / wall if wall > 0 else None,
-                                 "executor": executor},
+                                 "executor": executor,
+                                 **({"workers": workers or default_workers()}
+                                    if client is None else {})},
             })
             total_wall = manifest["wall_time_s"]
             manifest["points_per_second"] = (cfg.size * len(done) / plan.count / total_wall
@@ -377,23 +410,80 @@ def _check_workers(out: Path, cfg: SweepConfig, plan: ChunkPlan, todo, done) -> 
                                      "filesystem); rerun with --resume")
 
 
-def _connect(executor: str, scheduler: str | None):
+_TLS_FIELDS = {"ca": "--tls-ca", "cert": "--tls-cert", "key": "--tls-key"}
+
+
+def _security(tls: dict | None, executor: str, scheduler: str | None):
+    """Check the TLS files (before anything is written); a ``distributed.Security`` or None."""
+    if not tls or not any(tls.values()):
+        return None
+    unknown = set(tls) - set(_TLS_FIELDS)
+    if unknown:
+        raise InputError("tls", f"unknown key(s) {', '.join(sorted(unknown))}; give ca, "
+                                "cert and key")
+    if executor != "dask" or scheduler is None:
+        raise InputError("--tls-ca", "TLS applies to a remote scheduler: use it with "
+                                     "--executor dask --scheduler tls://HOST:PORT")
+    for key, field in _TLS_FIELDS.items():
+        path = tls.get(key)
+        if not path:
+            raise InputError(field, "missing: TLS needs --tls-ca, --tls-cert and --tls-key "
+                                    "together")
+        if not Path(path).is_file():
+            raise InputError(field, f"{path} is not a file")
+    if not str(scheduler).startswith("tls://"):
+        raise InputError("--scheduler", f"'{scheduler}' is not a tls:// address; with "
+                                        "--tls-* files give tls://HOST:PORT")
+    try:
+        from distributed import Security
+    except ImportError:  # pragma: no cover - depends on the install
+        raise InputError("--executor", "dask needs the 'distributed' package: "
+                                       "pip install 'hrcmap[dask]'") from None
+    try:
+        return Security(tls_ca_file=str(tls["ca"]), tls_client_cert=str(tls["cert"]),
+                        tls_client_key=str(tls["key"]), require_encryption=True)
+    except Exception as exc:  # unreadable or malformed PEM files
+        raise InputError("--tls-cert", f"cannot load the TLS files ({exc})") from None
+
+
+def _loopback_cluster():
+    """A cluster in this process that nothing outside this machine can reach.
+
+    Scheduler and worker talk in-process (``inproc://``, no socket). Their HTTP servers
+    (metrics, health) start whatever ``dashboard_address`` says, on every interface when
+    it is None (distributed 2026.11), so both are given 127.0.0.1 explicitly; the worker
+    subclass does so without turning on the Bokeh dashboard (about 1 s of imports).
+    """
+    from distributed import Client, LocalCluster, Worker
+
+    class _LoopbackWorker(Worker):
+        def __init__(self, *args, **kwargs):
+            kwargs.update(dashboard=False, dashboard_address="127.0.0.1:0")
+            super().__init__(*args, **kwargs)
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=default_workers(), processes=False,
+                           protocol="inproc://", worker_class=_LoopbackWorker,
+                           dashboard_address=None,
+                           scheduler_kwargs={"dashboard": False,
+                                             "dashboard_address": "127.0.0.1:0"})
+    return Client(cluster), cluster
+
+
+def _connect(executor: str, scheduler: str | None, security=None):
     """A Dask client (and local cluster), connected before anything is written."""
     if executor != "dask":
         if scheduler is not None:
             raise InputError("--scheduler", "only applies with --executor dask")
         return None, None
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
         from distributed.comm import parse_address
         from distributed.comm.registry import backends
     except ImportError:  # pragma: no cover - depends on the install
         raise InputError("--executor", "dask needs the 'distributed' package: "
                                        "pip install 'hrcmap[dask]'") from None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                               dashboard_address=None)
-        return Client(cluster), cluster
+        return _loopback_cluster()
     try:
         scheme, loc = parse_address(scheduler)
         ok = scheme in backends and bool(loc)
@@ -404,30 +494,69 @@ def _connect(executor: str, scheduler: str | None):
                                         "tcp://HOST:PORT (or another scheme distributed "
                                         f"knows: {', '.join(sorted(backends))})")
     try:
-        client = Client(scheduler, timeout="10s")
+        client = Client(scheduler, timeout="10s", security=security)
     except Exception as exc:  # an unreachable or refusing scheduler, whatever the cause
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError("--scheduler", f"cannot connect to {scheduler} ({reason}); start the "
-                                        "scheduler or check the address") from None
+                                        "scheduler or check the address"
+                                        + (" and the TLS files" if security else "")) from None
     return client, None
 
 
-def _execute(out, cfg, plan, todo, client, progress) -> int:
+def _execute(out, cfg, plan, todo, client, progress, workers: int = 1) -> int:
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(todo), unit="chunk", disable=not progress, desc="sweep",
                dynamic_ncols=True)
     points = 0
     try:
-        if client is None:
+        if client is not None:
+            points = _execute_dask(out, cfg, plan, todo, client, bar)
+        elif workers <= 1 or len(todo) <= 1:
             for cid in todo:
                 points += run_chunk(out, cfg.raw, plan.chunks, cid)
                 bar.update(1)
                 bar.set_postfix(points=points)
         else:
-            points = _execute_dask(out, cfg, plan, todo, client, bar)
+            points = _execute_threads(out, cfg, plan, todo, bar, workers)
     finally:
         bar.close()
+    return points
+
+
+def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:
+    """Chunks on `workers` threads; the first failure cancels what has not started.
+
+    Threads, not processes: the kernels are XLA calls and the writes Zarr codecs, both of
+    which release the GIL, and threads share one compiled kernel (a process would import
+    JAX and compile again, ~2 s each). Each chunk is written by exactly one thread, and
+    its marker after its files, as in the serial loop.
+    """
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+    cfg = _parsed(cfg.raw)  # parse once here, not in two threads at the same time
+    points = 0
+    pool = ThreadPoolExecutor(max_workers=min(workers, len(todo)),
+                              thread_name_prefix="hrcmap-chunk")
+    pending = set()
+    try:
+        it = iter(todo)
+        # Keep at most 2 chunks a worker in flight: memory stays set by --chunk-points.
+        for cid in it:
+            pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, cid))
+            if len(pending) >= 2 * workers:
+                break
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                points += fut.result()  # re-raises a chunk's error here
+                bar.update(1)
+                bar.set_postfix(points=points)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, nxt))
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     return points
 
 

@@ -249,7 +249,10 @@ def _sweep(tmp, name, toml, *extra):
     with open(cfg, "w") as fh:
         fh.write(toml)
     out = os.path.join(tmp, name + "-run")
-    wall = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra)
+    # A cache of the benchmark's own: the first call pays the compilation, later ones
+    # read it back as a user's second run does.
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache")}
+    wall = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra, env=env)
     with open(os.path.join(out, "manifest.json")) as fh:
         inner = json.load(fh)["last_session"]["wall_time_s"]
     subprocess.run(["rm", "-rf", out], check=True)
@@ -315,6 +318,21 @@ def _zarr_writes(n=1 << 20):
                            for d, _, fs in os.walk(store) for f in fs)
             rows[f"{label}, {chunk} points/chunk"] = {"points_per_s": n / wall,
                                                        "bytes_per_point": size / n}
+    # The same default-codec writes through zarr directly (no xarray Dataset per chunk).
+    import zarr
+
+    chunk = 1 << 18
+    with tempfile.TemporaryDirectory() as tmp:
+        store = os.path.join(tmp, "s.zarr")
+        group = zarr.open_group(store, mode="w")
+        arrays = {k: group.create_array(k, shape=(n,), chunks=(chunk,), dtype=v.dtype)
+                  for k, v in values.items()}
+        t0 = time.perf_counter()
+        for lo in range(0, n, chunk):
+            for k, v in values.items():
+                arrays[k][lo:lo + chunk] = v[lo:lo + chunk]
+        rows[f"zstd-0 (default) through zarr directly, {chunk} points/chunk"] = {
+            "points_per_s": n / (time.perf_counter() - t0), "bytes_per_point": float("nan")}
     return rows
 
 
@@ -357,16 +375,27 @@ def bench_scale(quick: bool, kernels: dict | None):
     with tempfile.TemporaryDirectory() as tmp:
         toml = _GRID.format(a=side, b=side, sim="")
         res["analysis_points"] = side * side
-        res["analysis_whole_s"], res["analysis_inner_s"] = min(
-            (_sweep(tmp, "an", toml) for _ in range(2)), key=lambda r: r[0])
-        res["analysis_w1_whole_s"], res["analysis_w1_inner_s"] = _sweep(tmp, "an", toml,
-                                                                        "--workers", 1)
+        res["analysis_cold_s"] = _sweep(tmp, "an", toml)[0]  # empty compilation cache
+        # Alternate 1 and N workers so that a change in the machine's load hits both.
+        w1, wn = [], []
+        for _ in range(2):
+            w1.append(_sweep(tmp, "an", toml, "--workers", 1))
+            wn.append(_sweep(tmp, "an", toml))
+        res["analysis_whole_s"] = min(r[0] for r in wn)
+        res["analysis_inner_s"] = min(r[1] for r in wn)
+        res["analysis_w1_whole_s"] = min(r[0] for r in w1)
+        res["analysis_w1_inner_s"] = min(r[1] for r in w1)
         sim = "[simulate]\nduration = 2.0\ndt = 0.001\n"
-        a, b = (64, 32) if quick else (128, 64)
+        a, b = (128, 64) if quick else (256, 128)
         stoml = _GRID.format(a=a, b=b, sim=sim)
         res["sim_points"] = a * b
-        res["sim_w1_s"] = _sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", 512)[1]
-        res["sim_wN_s"] = _sweep(tmp, "sim", stoml, "--chunk-points", 512)[1]
+        ck = str(a * b // 8)  # 8 chunks
+        _sweep(tmp, "sim", stoml, "--chunk-points", ck)  # compile into the cache
+        s1, sn = [], []
+        for _ in range(2):
+            s1.append(_sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", ck)[1])
+            sn.append(_sweep(tmp, "sim", stoml, "--chunk-points", ck)[1])
+        res["sim_w1_s"], res["sim_wN_s"] = min(s1), min(sn)
     res["eigvals_s"] = _eigvals_grid(side, side)
     res["zarr_writes"] = _zarr_writes(1 << (18 if quick else 20))
     res["diffrax_point_steps_per_s"] = _diffrax()
@@ -381,9 +410,10 @@ def print_scale(r):
           % (r["cores"], r["load_before"][0], r["load_after"][0]))
     print("start-up: `hrcmap --help` %.2f s (whole process)" % r["help_s"])
     n = r["analysis_points"]
-    print("analysis sweep, %.3g points, whole process: %.2f s (issue: %.1f s for 4e6), "
-          "numpy eigvals on the same points %.2f s: %.1fx faster (issue: %.1fx, target 5x)"
-          % (n, r["analysis_whole_s"], q["sweep_4e6_s"], r["eigvals_s"],
+    print("analysis sweep, %.3g points, whole process: %.2f s (%.2f s with an empty "
+          "compilation cache; issue: %.1f s for 4e6), numpy eigvals on the same points "
+          "(in process, no imports) %.2f s: %.1fx faster (issue: %.1fx, target 5x)"
+          % (n, r["analysis_whole_s"], r["analysis_cold_s"], q["sweep_4e6_s"], r["eigvals_s"],
              r["eigvals_s"] / r["analysis_whole_s"], q["sweep_over_eigvals"]))
     print("analysis sweep incl. Zarr writes (executor only): %.3g points/s on %d workers, "
           "%.3g on 1 (target 1e7): speed-up %.2fx"

@@ -259,6 +259,28 @@ def _sweep(tmp, name, toml, *extra):
     return wall, inner
 
 
+def _cores_used(toml, workers, chunk_points=None, reps=2):
+    """(wall, CPU seconds of all threads) of an in-process sweep: CPU / wall is the number
+    of cores the run kept busy, which the machine's other load does not inflate."""
+    import tomllib
+
+    from hrcmap.sweeps import parse_config, run_sweep
+
+    cfg = parse_config(tomllib.loads(toml))
+    best = None
+    for _ in range(reps + 1):  # the first compiles
+        with tempfile.TemporaryDirectory() as tmp:
+            r0 = resource.getrusage(resource.RUSAGE_SELF)
+            t0 = time.perf_counter()
+            run_sweep(cfg, os.path.join(tmp, "run"), progress=False, workers=workers,
+                      chunk_points=chunk_points)
+            wall = time.perf_counter() - t0
+            r1 = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        best = (wall, cpu) if best is None or wall < best[0] else best
+    return best
+
+
 def _eigvals_grid(a, b, block=1 << 18):
     """numpy.linalg.eigvals verdicts on the same a x b grid as the sweep (time in s)."""
     K_Rp, K_Rf = (v.ravel() for v in np.meshgrid(np.linspace(0, 10, a), np.linspace(-5, 10, b),
@@ -396,6 +418,11 @@ def bench_scale(quick: bool, kernels: dict | None):
             s1.append(_sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", ck)[1])
             sn.append(_sweep(tmp, "sim", stoml, "--chunk-points", ck)[1])
         res["sim_w1_s"], res["sim_wN_s"] = min(s1), min(sn)
+        small = _GRID.format(a=side // 2, b=side // 2, sim="")
+        res["cores_used"] = {
+            "analysis_1": _cores_used(small, 1), f"analysis_{cores}": _cores_used(small, cores),
+            "sim_1": _cores_used(stoml, 1, a * b // 8),
+            f"sim_{cores}": _cores_used(stoml, cores, a * b // 8)}
     res["eigvals_s"] = _eigvals_grid(side, side)
     res["zarr_writes"] = _zarr_writes(1 << (18 if quick else 20))
     res["diffrax_point_steps_per_s"] = _diffrax()
@@ -423,6 +450,9 @@ def print_scale(r):
           "speed-up %.2fx (target 1.8x on 2 cores)"
           % (r["sim_points"], r["sim_w1_s"], r["sim_wN_s"], r["cores"],
              r["sim_w1_s"] / r["sim_wN_s"]))
+    for label, (wall, cpu) in r["cores_used"].items():
+        print("  in process, %s workers: %.2f s, %.2f CPU s: %.2f cores kept busy"
+              % (label.replace("_", ", "), wall, cpu, cpu / wall))
     for label, z in r["zarr_writes"].items():
         print("  zarr writes, %s: %.3g points/s, %.1f bytes/point"
               % (label, z["points_per_s"], z["bytes_per_point"]))

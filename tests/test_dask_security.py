@@ -9,6 +9,7 @@ import os
 import subprocess
 from pathlib import Path
 
+import dask
 import psutil
 import pytest
 import xarray as xr
@@ -149,13 +150,14 @@ def test_tls_scheduler_gives_the_same_store(config, reference, certs, tls_schedu
 def test_tls_scheduler_refuses_a_client_without_tls(config, certs, tls_scheduler, tmp_path):
     # The scheduler really requires TLS: a plain client cannot connect...
     with pytest.raises(TypeError, match="TLS"):
-        Client(tls_scheduler, timeout="5s")
+        Client(tls_scheduler, timeout="5s", set_as_default=False)
     # ...and the CLI says so in one line, writing nothing.
     out = tmp_path / "run"
     line = one_line_error(run("sweep", config, "--out", out, "--quiet", "--executor", "dask",
                               "--scheduler", tls_scheduler))
     assert line.startswith("error: --scheduler: cannot connect")
     assert not out.exists()
+    assert dask.config.get("scheduler", None) is None  # no default client left behind
 
 
 def test_tls_with_a_certificate_from_another_ca_is_refused(config, certs, tls_scheduler,

@@ -3,8 +3,8 @@
 Data flow: config -> chunk plan -> (per chunk) grid points -> kind evaluator -> region
 write + marker. Each chunk is an independent task :func:`run_chunk`; the local executor
 runs them on ``--workers`` threads of this process, the Dask executor submits them to a
-cluster whose workers share the run directory. The run format itself (markers, manifest, lock) is
-owned by :mod:`._runs`.
+cluster whose workers share the run directory. The run format itself (markers, manifest,
+lock) is owned by :mod:`._runs`.
 """
 
 from __future__ import annotations
@@ -469,6 +469,26 @@ def _loopback_cluster():
     return Client(cluster), cluster
 
 
+_UNSET = object()
+
+
+def _scheduler_config():
+    import dask
+
+    return dask.config.get("scheduler", _UNSET)
+
+
+def _forget_client_config(before) -> None:
+    """Undo the default-scheduler setting a Client makes before it fails to connect (it is
+    never closed, so it never undoes it): later dask work in this process stays local."""
+    import dask
+
+    if before is _UNSET:
+        dask.config.config.pop("scheduler", None)
+    else:
+        dask.config.set(scheduler=before)
+
+
 def _connect(executor: str, scheduler: str | None, security=None):
     """A Dask client (and local cluster), connected before anything is written."""
     if executor != "dask":
@@ -493,9 +513,11 @@ def _connect(executor: str, scheduler: str | None, security=None):
         raise InputError("--scheduler", f"'{scheduler}' is not a scheduler address; give "
                                         "tcp://HOST:PORT (or another scheme distributed "
                                         f"knows: {', '.join(sorted(backends))})")
+    before = _scheduler_config()
     try:
         client = Client(scheduler, timeout="10s", security=security)
     except Exception as exc:  # an unreachable or refusing scheduler, whatever the cause
+        _forget_client_config(before)
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError("--scheduler", f"cannot connect to {scheduler} ({reason}); start the "
                                         "scheduler or check the address"

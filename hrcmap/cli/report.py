@@ -13,7 +13,10 @@ __all__ = ["command"]
 @click.argument("run_dir", type=click.Path(path_type=Path))
 @click.option("--format", "formats", default="html,pdf", show_default=True,
               help="comma-separated output formats: html, pdf")
-def command(run_dir, formats):
+@click.option("--validation", type=click.Path(path_type=Path), default=None,
+              help="output folder of hrcmap validate (validation.json, point_<i>.png) to "
+                   "show; default: RUN_DIR or RUN_DIR/validation when they have one")
+def command(run_dir, formats, validation):
     """Write RUN_DIR/report.html (self-contained) and RUN_DIR/report.pdf: configuration and
     versions, stability map with the exact and paper-criterion boundaries and the mode
     regions, flutter highlighted, equilibrium force, simulated maps, certificates and
@@ -22,5 +25,5 @@ def command(run_dir, formats):
     complete run (manifest.json says complete); each file replaces its target atomically."""
     from ..reports import write_report
 
-    for path in write_report(run_dir, formats).values():
+    for path in write_report(run_dir, formats, validation).values():
         click.echo(f"wrote {path}")

@@ -96,6 +96,8 @@ class Document:
     subtitle: str
     meta: list[tuple[str, str]]
     sections: list[Section]
+    #: The run's dataset, for the interactive maps' hover (None: static figures only).
+    dataset: Any = None
 
     @property
     def figures(self) -> list[ReportFigure]:
@@ -127,7 +129,12 @@ def write_html(doc: Document, path: str | Path) -> Path:
     **Arguments:** `doc`: a :class:`Document`; `path`: the ``.html`` file to write.
     **Returns:** the path.
     """
+    from ._interactive import bokeh_available, interactive_maps
+
     path = Path(path)
+    head, divs = interactive_maps(doc.figures, doc.dataset)
+    note = ("" if bokeh_available() or doc.dataset is None else
+            "Bokeh is not installed: the maps are static images (pip install bokeh).")
     numbers = {}
     for i, f in enumerate(doc.figures, start=1):
         numbers[f.key] = i
@@ -137,12 +144,12 @@ def write_html(doc: Document, path: str | Path) -> Path:
             "title": s.title, "paragraphs": s.paragraphs, "tables": s.tables,
             "preformatted": s.preformatted,
             "figures": [{"key": f.key, "number": numbers[f.key], "title": f.title,
-                         "caption": f.caption,
+                         "caption": f.caption, "bokeh": divs.get(f.key),
                          "src": "data:image/png;base64,"
                                 + base64.b64encode(f.png()).decode("ascii")}
                         for f in s.figures]})
     html = _template().render(title=doc.title, subtitle=doc.subtitle, meta=doc.meta,
-                              sections=sections)
+                              sections=sections, bokeh_head=head, note=note)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, html)  # never through a link planted at the target
     return path
@@ -456,6 +463,21 @@ def load_validation(run_dir: str | Path) -> list[dict] | None:
     return [r for r in recs if isinstance(r, dict)]
 
 
+def _validation_dir(run_dir: Path, validation) -> Path | None:
+    """The folder holding the run's ``validation.json``: `validation` if given (checked),
+    else the run or its ``validation/`` subfolder, else None."""
+    if validation is not None:
+        v = Path(validation)
+        if not (v / "validation.json").is_file():
+            raise InputError("--validation", f"{v} has no validation.json (the output "
+                                             "folder of hrcmap validate)")
+        return v
+    for v in (run_dir, run_dir / "validation"):
+        if (v / "validation.json").is_file():
+            return v
+    return None
+
+
 @dataclasses.dataclass
 class RunContext:
     """What a section provider sees: the run directory, its dataset (loaded), the
@@ -466,6 +488,8 @@ class RunContext:
     manifest: dict
     certificates: list[dict] | None
     validation: list[dict] | None
+    #: Where the validation's ``validation.json`` and per-point PNGs are (None: none).
+    validation_dir: Path | None = None
 
     @property
     def swept(self) -> list[str]:
@@ -553,6 +577,7 @@ def _validation_sections(ctx: RunContext) -> list[Section]:
                      _num(mj.get("stable")), _num(red.get("force_eq")),
                      _num(mj.get("force_eq")), _num(red.get("growth_rate")),
                      _num(mj.get("growth_rate")), _num(r.get("agree"))])
+    figs = _validation_figures(ctx)
     n_ok = sum(bool(r.get("agree")) for r in ctx.validation)
     robots = ", ".join(sorted({str(r.get("robot", "ur5-light")) for r in ctx.validation}))
     return [Section("Validation in MuJoCo", [
@@ -563,7 +588,30 @@ def _validation_sections(ctx: RunContext) -> list[Section]:
         tables=[Table("validation.json", ["point", "robot", "where", "stable (red.)",
                                           "stable (MuJoCo)", "F_eq red. (N)",
                                           "F_eq MuJoCo (N)", "growth red. (1/s)",
-                                          "growth MuJoCo (1/s)", "agree"], rows)])]
+                                          "growth MuJoCo (1/s)", "agree"], rows)],
+        figures=figs)]
+
+
+def _validation_figures(ctx: RunContext) -> list[ReportFigure]:
+    """The per-point plots of ``hrcmap validate`` (``point_<i>.png``, each record's
+    ``plot``) as figures: the PNG shown as is, in the HTML and on a PDF page."""
+    if ctx.validation_dir is None:
+        return []
+
+    plt, figs = _matplotlib(), []
+    for i, r in enumerate(ctx.validation):
+        png = ctx.validation_dir / str(r.get("plot", f"point_{i}.png"))
+        if not png.is_file():
+            continue
+        img = plt.imread(png)
+        fig = plt.figure(figsize=(img.shape[1] / 100, img.shape[0] / 100))
+        fig.add_axes((0, 0, 1, 1)).imshow(img)
+        fig.axes[0].set_axis_off()
+        figs.append(ReportFigure(
+            f"validation_{i}", f"MuJoCo validation, {r.get('label', f'point {i}')}",
+            "Trajectories of the reduced model and of the UR5 in MuJoCo at this point "
+            "(hrcmap validate).", fig, {"png": str(png)}))
+    return figs
 
 
 #: Functions ``(RunContext) -> list[Section]`` adding optional sections to a run report.
@@ -684,7 +732,7 @@ def _summary_table(ds) -> Table:
                        "criterion, wrong in the last column.")
 
 
-def run_document(run_dir: str | Path) -> Document:
+def run_document(run_dir: str | Path, validation: str | Path | None = None) -> Document:
     """The report of one sweep run: configuration and versions, stability map (exact and
     paper-criterion boundaries, mode regions, criterion-wrong cells highlighted), spectral
     abscissa, equilibrium force, simulated maps when present, the optional sections of
@@ -692,8 +740,10 @@ def run_document(run_dir: str | Path) -> Document:
     stability-report capability (``otg``, ``penducobot``, ...) gets its configuration and
     versions, a table and maps of its stored variables.
 
-    **Arguments:** `run_dir`: a complete sweep run (:func:`require_complete`). **Returns:**
-    the :class:`Document` (call its ``close()`` when done with the figures).
+    **Arguments:** `run_dir`: a complete sweep run (:func:`require_complete`);
+    `validation`: the output folder of ``hrcmap validate`` (default: looked for in the run,
+    :func:`load_validation`). **Returns:** the :class:`Document` (call its ``close()`` when
+    done with the figures).
     """
     from .. import __version__
     from ..analysis import critical_theta
@@ -704,8 +754,9 @@ def run_document(run_dir: str | Path) -> Document:
     manifest, model, kind = run.manifest, run.cfg.model, run.kind
     ds = run.dataset().load()
     full = model.can("stability_report")
+    vdir = _validation_dir(run_dir, validation)
     ctx = RunContext(run_dir, ds, manifest, load_certificates(run_dir),
-                     load_validation(run_dir))
+                     load_validation(vdir) if vdir else None, vdir)
     swept = ctx.swept
     meta = [("run", str(run_dir)), ("generated", datetime.datetime.now().isoformat(
                 timespec="seconds")), ("hrcmap", __version__),
@@ -737,7 +788,8 @@ def run_document(run_dir: str | Path) -> Document:
                 sections += provider(run, ds)
         sections += _kind_sections(ds, kind)
         return Document(f"hrcmap report: {run_dir.name}",
-                        f"The stored variables of one '{kind}' sweep.", meta, sections)
+                        f"The stored variables of one '{kind}' sweep.", meta, sections,
+                        dataset=ds)
     sections.append(Section("Summary", [("", _summary_text(ds))],
                             tables=[_summary_table(ds)]))
     if swept:
@@ -784,7 +836,7 @@ def run_document(run_dir: str | Path) -> Document:
              "and the physics engine.")], tables=[cross_check_table(ctx)]))
     return Document(f"hrcmap report: {run_dir.name}",
                     "Stability, interaction force and cross-checks of one sweep "
-                    "(docs/model.md §1–4).", meta, sections)
+                    "(docs/model.md §1–4).", meta, sections, dataset=ds)
 
 
 def _point_values(run_dir, ds) -> dict[str, float]:
@@ -866,23 +918,25 @@ def _kind_sections(ds, kind: str) -> list[Section]:
              "shows its stored variables as computed.")], figs, [table])]
 
 
-def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS
-                 ) -> dict[str, Path]:
+def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS,
+                 validation: str | Path | None = None) -> dict[str, Path]:
     """``hrcmap report``: write RUN_DIR/report.html and/or RUN_DIR/report.pdf.
 
     Each file is written to a temporary file in RUN_DIR and renamed over the target
     (:mod:`hrcmap._io`), so a link planted at the target is replaced, never written through.
 
     **Arguments:** `run_dir` (a complete sweep run, :func:`require_complete`), `formats`
-    (``"html"``, ``"pdf"``, a list or a comma-separated string). **Returns:** the written
-    paths by format.
+    (``"html"``, ``"pdf"``, a list or a comma-separated string), `validation` (the output
+    folder of ``hrcmap validate``; default: looked for in the run). **Returns:** the
+    written paths by format.
     """
     from ..sweeps._runs import run_lock
 
     formats = check_formats(formats)
     require_complete(run_dir)  # before the lock file is touched
+    _validation_dir(Path(run_dir), validation)  # checked before anything is written
     with run_lock(Path(run_dir)):  # the report is written into the run: one writer
-        doc = run_document(run_dir)
+        doc = run_document(run_dir, validation)
         try:
             return write_document(doc, run_dir, formats)
         except OSError as exc:

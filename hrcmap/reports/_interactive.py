@@ -1,0 +1,150 @@
+"""Interactive maps for the HTML report (issue 12): every :class:`ReportFigure` whose data
+holds a 2-D field over the run's two swept dimensions gets a Bokeh version (pan, zoom, hover
+showing the value and every stored variable at the grid point, as ``hrcmap explore`` does).
+All JavaScript is inlined (``bokeh.resources.INLINE``), so the report stays one offline
+file; the PDF keeps the static PNGs. Without Bokeh, :func:`interactive_maps` returns no
+maps and the report keeps its PNGs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._explore import _edges, _fmt
+from ._figures import plane
+
+__all__ = ["bokeh_available", "map_field", "interactive_maps"]
+
+#: Keys of ``ReportFigure.data`` that may hold the plotted 2-D field, in order of preference.
+_FIELDS = ("value", "boundary", "classes")
+
+
+def bokeh_available() -> bool:
+    """Whether Bokeh can be imported. **Returns:** True or False."""
+    try:
+        import bokeh.embed  # noqa: F401
+        import bokeh.resources  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def map_field(fig, x: np.ndarray, y: np.ndarray) -> str | None:
+    """The key of the 2-D field of `fig` over the plane (`x`, `y`), or None.
+
+    **Arguments:** `fig`: a :class:`ReportFigure`; `x`, `y`: the plane's coordinates.
+    **Returns:** a key of ``fig.data`` whose array has shape (len(y), len(x)), when the
+    figure's ``x``/``y`` are these coordinates.
+    """
+    d = fig.data
+    if "x" not in d or "y" not in d:
+        return None
+    fx, fy = np.asarray(d["x"]), np.asarray(d["y"])
+    if fx.shape != x.shape or fy.shape != y.shape:
+        return None
+    if not (np.allclose(fx.astype(float), x) and np.allclose(fy.astype(float), y)):
+        return None
+    for k in _FIELDS:
+        if k in d and np.shape(d[k]) == (len(y), len(x)):
+            return k
+    return None
+
+
+def _variables(p, x: str, y: str) -> dict[str, np.ndarray]:
+    """Every stored per-point variable of the plane dataset `p` as a (ny, nx) array."""
+    out = {}
+    for name, da in p.data_vars.items():
+        if set(da.dims) - {x, y}:
+            continue
+        order = [d for d in (y, x) if d in da.dims]
+        v = np.asarray(da.transpose(*order).values)
+        if y not in da.dims:
+            v = v.reshape(1, -1) if x in da.dims else v.reshape(1, 1)
+        elif x not in da.dims:
+            v = v.reshape(-1, 1)
+        out[name] = np.broadcast_to(v, (p.sizes[y], p.sizes[x]))
+    return out
+
+
+def _bokeh_map(fig, key: str, p, x: str, y: str, variables, log: dict):
+    """One Bokeh map of ``fig.data[key]`` with hover over every stored variable."""
+    from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper
+    from bokeh.palettes import Viridis256
+    from bokeh.plotting import figure
+
+    X, Y = np.asarray(p[x].values, float), np.asarray(p[y].values, float)
+    ex, ey = _edges(X, log[x]), _edges(Y, log[y])
+    J, I = np.meshgrid(np.arange(len(Y)), np.arange(len(X)), indexing="ij")
+    I, J = I.ravel(), J.ravel()
+    v = np.asarray(fig.data[key], dtype=float).ravel()
+    src = {"left": ex[I], "right": ex[I + 1], "bottom": ey[J], "top": ey[J + 1],
+           "cx": X[I], "cy": Y[J], "value": v}
+    for name, a in variables.items():
+        src[f"s_{name}"] = [_fmt(b) for b in a.ravel()]
+    finite = v[np.isfinite(v)]
+    if fig.data.get("norm") == "log" and "clip" in fig.data:
+        lo, hi = (float(np.log10(c)) for c in fig.data["clip"])
+        src["color"] = np.log10(np.where(v > 0, v, np.nan))
+    else:
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        src["color"] = v
+    if hi <= lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    mapper = LinearColorMapper(palette=Viridis256, low=lo, high=hi, nan_color="#bbbbbb")
+    b = figure(name=f"imap_{fig.key}", width=620, height=500, title=fig.title,
+               x_axis_label=x, y_axis_label=y,
+               x_axis_type="log" if log[x] else "linear",
+               y_axis_type="log" if log[y] else "linear",
+               tools="pan,wheel_zoom,box_zoom,reset,save",
+               x_range=(float(ex[0]), float(ex[-1])), y_range=(float(ey[0]), float(ey[-1])))
+    quads = b.quad(left="left", right="right", bottom="bottom", top="top",
+                   source=ColumnDataSource(src, name=f"cells_{fig.key}"),
+                   fill_color={"field": "color", "transform": mapper}, line_color=None)
+    tips = [(x, "@cx{%0.6g}"), (y, "@cy{%0.6g}"), (f"shown ({key})", "@value{%0.6g}")]
+    tips += [(k, f"@{{s_{k}}}") for k in variables]
+    b.add_tools(HoverTool(renderers=[quads], tooltips=tips,
+                          formatters={"@cx": "printf", "@cy": "printf", "@value": "printf"}))
+    title = "log10 " + key if fig.data.get("norm") == "log" else key
+    b.add_layout(ColorBar(color_mapper=mapper, title=title, width=12), "right")
+    return b
+
+
+def interactive_maps(figures, ds) -> tuple[str, dict[str, str]]:
+    """Bokeh versions of the maps among `figures`, ready to inline in one HTML file.
+
+    **Arguments:** `figures`: the document's :class:`ReportFigure` s; `ds`: the run's
+    dataset (its stored variables go into every map's hover), or None.
+
+    **Returns:** ``(head, divs)``: the inline Bokeh JavaScript and the scripts that build the
+    maps (``head``, for the page's ``<head>``), and the ``<div>`` of each map by figure key.
+    ``("", {})`` without Bokeh, without a dataset or without a 2-D plane.
+    """
+    if ds is None or not bokeh_available():
+        return "", {}
+    from bokeh.embed import components
+    from bokeh.resources import INLINE
+
+    p, dims, _ = plane(ds)
+    if len(dims) != 2:
+        return "", {}
+    x, y = dims
+    X, Y = np.asarray(p[x].values, float), np.asarray(p[y].values, float)
+    sweep = {}
+    try:
+        import tomllib
+
+        sweep = tomllib.loads(ds.attrs.get("config_toml", "")).get("sweep", {})
+    except Exception:  # a run without a readable config: linear axes
+        sweep = {}
+    log = {d: bool(sweep.get(d, {}).get("log", False)) if isinstance(sweep.get(d), dict)
+           else False for d in (x, y)}
+    variables = _variables(p, x, y)
+    plots = {}
+    for f in figures:
+        key = map_field(f, X, Y)
+        if key is not None:
+            plots[f.key] = _bokeh_map(f, key, p, x, y, variables, log)
+    if not plots:
+        return "", {}
+    script, divs = components(plots)
+    return INLINE.render_js() + "\n" + script, dict(divs)

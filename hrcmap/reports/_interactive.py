@@ -29,12 +29,14 @@ def bokeh_available() -> bool:
     return True
 
 
-def map_field(fig, x: np.ndarray, y: np.ndarray) -> str | None:
-    """The key of the 2-D field of `fig` over the plane (`x`, `y`), or None.
+def map_field(fig, x: np.ndarray, y: np.ndarray, p=None) -> np.ndarray | None:
+    """The 2-D field of `fig` over the plane (`x`, `y`), shape (len(y), len(x)), or None.
 
-    **Arguments:** `fig`: a :class:`ReportFigure`; `x`, `y`: the plane's coordinates.
-    **Returns:** a key of ``fig.data`` whose array has shape (len(y), len(x)), when the
-    figure's ``x``/``y`` are these coordinates.
+    **Arguments:** `fig`: a :class:`ReportFigure`; `x`, `y`: the plane's coordinates;
+    `p`: the plane's dataset (to recognise a field in the dataset's order). **Returns:**
+    the field of ``fig.data`` (``value``, ``boundary`` or ``classes``) when
+    the figure's ``x``/``y`` are these coordinates; a field stored in the dataset's (x, y)
+    order (``variable_figure``'s ``value``, with ``dims``) is transposed.
     """
     d = fig.data
     if "x" not in d or "y" not in d:
@@ -45,8 +47,18 @@ def map_field(fig, x: np.ndarray, y: np.ndarray) -> str | None:
     if not (np.allclose(fx.astype(float), x) and np.allclose(fy.astype(float), y)):
         return None
     for k in _FIELDS:
-        if k in d and np.shape(d[k]) == (len(y), len(x)):
-            return k
+        if k not in d:
+            continue
+        v = np.asarray(d[k])
+        # variable_figure keeps the dataset's (x, y) order; the others draw (y, x).
+        var = fig.key[4:]
+        if (k == "value" and p is not None and var in p.data_vars and p[var].ndim == 2
+                and v.shape == (len(x), len(y))
+                and list(p[var].dims) == list(d.get("dims", []))
+                and np.array_equal(v, np.asarray(p[var].values), equal_nan=True)):
+            return v.T
+        if v.shape == (len(y), len(x)):
+            return v
     return None
 
 
@@ -66,8 +78,8 @@ def _variables(p, x: str, y: str) -> dict[str, np.ndarray]:
     return out
 
 
-def _bokeh_map(fig, key: str, p, x: str, y: str, variables, log: dict):
-    """One Bokeh map of ``fig.data[key]`` with hover over every stored variable."""
+def _bokeh_map(fig, field: np.ndarray, p, x: str, y: str, variables, log: dict):
+    """One Bokeh map of `field` (of `fig`) with hover over every stored variable."""
     from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper
     from bokeh.palettes import Viridis256
     from bokeh.plotting import figure
@@ -76,7 +88,7 @@ def _bokeh_map(fig, key: str, p, x: str, y: str, variables, log: dict):
     ex, ey = _edges(X, log[x]), _edges(Y, log[y])
     J, I = np.meshgrid(np.arange(len(Y)), np.arange(len(X)), indexing="ij")
     I, J = I.ravel(), J.ravel()
-    v = np.asarray(fig.data[key], dtype=float).ravel()
+    v = np.asarray(field, dtype=float).ravel()
     src = {"left": ex[I], "right": ex[I + 1], "bottom": ey[J], "top": ey[J + 1],
            "cx": X[I], "cy": Y[J], "value": v}
     for name, a in variables.items():
@@ -100,11 +112,11 @@ def _bokeh_map(fig, key: str, p, x: str, y: str, variables, log: dict):
     quads = b.quad(left="left", right="right", bottom="bottom", top="top",
                    source=ColumnDataSource(src, name=f"cells_{fig.key}"),
                    fill_color={"field": "color", "transform": mapper}, line_color=None)
-    tips = [(x, "@cx{%0.6g}"), (y, "@cy{%0.6g}"), (f"shown ({key})", "@value{%0.6g}")]
+    tips = [(x, "@cx{%0.6g}"), (y, "@cy{%0.6g}"), ("shown", "@value{%0.6g}")]
     tips += [(k, f"@{{s_{k}}}") for k in variables]
     b.add_tools(HoverTool(renderers=[quads], tooltips=tips,
                           formatters={"@cx": "printf", "@cy": "printf", "@value": "printf"}))
-    title = "log10 " + key if fig.data.get("norm") == "log" else key
+    title = "log10 of the value" if fig.data.get("norm") == "log" else ""
     b.add_layout(ColorBar(color_mapper=mapper, title=title, width=12), "right")
     return b
 
@@ -141,9 +153,9 @@ def interactive_maps(figures, ds) -> tuple[str, dict[str, str]]:
     variables = _variables(p, x, y)
     plots = {}
     for f in figures:
-        key = map_field(f, X, Y)
-        if key is not None:
-            plots[f.key] = _bokeh_map(f, key, p, x, y, variables, log)
+        field = map_field(f, X, Y, p)
+        if field is not None:
+            plots[f.key] = _bokeh_map(f, field, p, x, y, variables, log)
     if not plots:
         return "", {}
     script, divs = components(plots)

@@ -71,3 +71,28 @@ def test_report_html_renders_offline_and_requests_nothing(report, tmp_path):
         assert outside == [], outside
     finally:
         d.quit()
+
+
+def test_report_interactive_maps_render_offline(report):
+    """Every map's inline Bokeh plot draws (a canvas per plot) with the network blocked,
+    the page logs no error, and a map's data source holds the grid's points."""
+    from browser import DEEP_QUERY
+
+    d = chrome(proxy_dead=True)
+    try:
+        d.get(report.as_uri())
+        n = wait_for(lambda: d.execute_script(
+            "return window.Bokeh && Bokeh.documents.length && "
+            "Bokeh.documents[0].roots().length"), 60, "the Bokeh maps to build")
+        assert n >= 4  # stability, spectral abscissa, force and simulated maps
+        wait_for(lambda: len(d.execute_script(DEEP_QUERY + "return found;", "canvas")) >= n,
+                 60, "a canvas per map")
+        cells = d.execute_script(
+            "return Bokeh.documents[0].get_model_by_name('cells_stability_map')"
+            ".data['cx'].length")
+        assert cells == 5 * 6
+        assert severe_console(d.get_log("browser")) == []
+        urls = [u for u in _requests(d.get_log("performance")) if not u.startswith(_LOCAL)]
+        assert urls == []
+    finally:
+        d.quit()

@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._explore import _edges, _fmt
-from ._figures import plane
+from ._explore import _edges, _fmt, _palette
+from ._figures import _CLASS_COLORS, plane
+from ._maps import axis_label, is_log_axis
 
 __all__ = ["bokeh_available", "map_field", "interactive_maps"]
 
 #: Keys of ``ReportFigure.data`` that may hold the plotted 2-D field, in order of preference.
 _FIELDS = ("value", "boundary", "classes")
+#: Boundary artists of the static figure (their ``gid``) redrawn on the interactive map.
+_LINES = {"exact_boundary": ("black", "solid"), "criterion_boundary": ("#d62728", "dashed"),
+          "certified_boundary": ("#1f77b4", "dashdot")}
 
 
 def bokeh_available() -> bool:
@@ -78,6 +82,24 @@ def _variables(p, x: str, y: str) -> dict[str, np.ndarray]:
     return out
 
 
+def _boundary_lines(fig) -> dict[str, tuple[list, list]]:
+    """The vertices of the static figure's boundary contours (by ``gid``), as the
+    ``xs``/``ys`` of a Bokeh ``multi_line`` (one list per connected piece)."""
+    out: dict[str, tuple[list, list]] = {}
+    for ax in fig.figure.axes:
+        for a in ax.get_children():
+            gid = a.get_gid()
+            if gid not in _LINES or not hasattr(a, "get_paths"):
+                continue
+            xs, ys = out.setdefault(gid, ([], []))
+            for path in a.get_paths():
+                for poly in path.to_polygons(closed_only=False):
+                    if len(poly) > 1:
+                        xs.append(poly[:, 0].tolist())
+                        ys.append(poly[:, 1].tolist())
+    return out
+
+
 def _bokeh_map(fig, field: np.ndarray, p, x: str, y: str, variables, log: dict):
     """One Bokeh map of `field` (of `fig`) with hover over every stored variable."""
     from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper
@@ -100,11 +122,20 @@ def _bokeh_map(fig, field: np.ndarray, p, x: str, y: str, variables, log: dict):
     else:
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
         src["color"] = v
+    palette, classes = Viridis256, "boundary" in fig.data and field is fig.data["boundary"]
+    if classes:
+        palette, lo, hi = _CLASS_COLORS, -0.5, 2.5  # the static map's class colours
+    elif fig.data.get("norm") == "diverging" and finite.size:
+        m = float(np.max(np.abs(finite))) or 1.0  # centred at 0, as the static map
+        palette, lo, hi = _palette("div"), -m, m
+    elif fig.data.get("norm") == "discrete" and finite.size:
+        lo, hi = lo - 0.5, hi + 0.5
+        palette = _palette("int", int(hi - lo))
     if hi <= lo:
         lo, hi = lo - 0.5, hi + 0.5
-    mapper = LinearColorMapper(palette=Viridis256, low=lo, high=hi, nan_color="#bbbbbb")
+    mapper = LinearColorMapper(palette=palette, low=lo, high=hi, nan_color="#bbbbbb")
     b = figure(name=f"imap_{fig.key}", width=620, height=500, title=fig.title,
-               x_axis_label=x, y_axis_label=y,
+               x_axis_label=axis_label(p, x), y_axis_label=axis_label(p, y),
                x_axis_type="log" if log[x] else "linear",
                y_axis_type="log" if log[y] else "linear",
                tools="pan,wheel_zoom,box_zoom,reset,save",
@@ -116,8 +147,17 @@ def _bokeh_map(fig, field: np.ndarray, p, x: str, y: str, variables, log: dict):
     tips += [(k, f"@{{s_{k}}}") for k in variables]
     b.add_tools(HoverTool(renderers=[quads], tooltips=tips,
                           formatters={"@cx": "printf", "@cy": "printf", "@value": "printf"}))
+    for gid, (xs, ys) in _boundary_lines(fig).items():
+        if xs:
+            color, dash = _LINES[gid]
+            b.multi_line(xs=xs, ys=ys, line_color=color, line_dash=dash, line_width=2,
+                         legend_label=gid.replace("_", " "), name=f"{gid}_{fig.key}")
+    if b.legend:
+        b.legend.label_text_font_size = "8pt"
+        b.add_layout(b.legend[0], "below")
     title = "log10 of the value" if fig.data.get("norm") == "log" else ""
-    b.add_layout(ColorBar(color_mapper=mapper, title=title, width=12), "right")
+    if not classes:  # the classes are named in the caption and the static legend
+        b.add_layout(ColorBar(color_mapper=mapper, title=title, width=12), "right")
     return b
 
 
@@ -141,15 +181,7 @@ def interactive_maps(figures, ds) -> tuple[str, dict[str, str]]:
         return "", {}
     x, y = dims
     X, Y = np.asarray(p[x].values, float), np.asarray(p[y].values, float)
-    sweep = {}
-    try:
-        import tomllib
-
-        sweep = tomllib.loads(ds.attrs.get("config_toml", "")).get("sweep", {})
-    except Exception:  # a run without a readable config: linear axes
-        sweep = {}
-    log = {d: bool(sweep.get(d, {}).get("log", False)) if isinstance(sweep.get(d), dict)
-           else False for d in (x, y)}
+    log = {d: bool(is_log_axis(p, d)) for d in (x, y)}
     variables = _variables(p, x, y)
     plots = {}
     for f in figures:

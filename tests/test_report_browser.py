@@ -91,6 +91,27 @@ def test_report_interactive_maps_render_offline(report):
             "return Bokeh.documents[0].get_model_by_name('cells_stability_map')"
             ".data['cx'].length")
         assert cells == 5 * 6
+        # Hovering a cell of the stability map shows every stored variable of that point.
+        from selenium.webdriver import ActionChains
+
+        from hrcmap.sweeps import Run
+
+        box = d.execute_script("return document.querySelector('#fig-stability_map .imap')")
+        d.execute_script("arguments[0].scrollIntoView()", box)
+        w, h = d.execute_script("const r = arguments[0].getBoundingClientRect();"
+                                "return [r.width, r.height]", box)
+        ActionChains(d).move_to_element_with_offset(box, int(300 - w / 2),
+                                                    int(150 - h / 2)).perform()
+        text = wait_for(lambda: d.execute_script(
+            DEEP_QUERY + "return found.map((e) => e.innerText).join('\\n');",
+            ".bk-tooltip-content") or None, 30, "the hover tooltip")
+        tip = dict(line.split(":\t", 1) for line in text.splitlines() if ":\t" in line)
+        ds = Run.open(report.parent).dataset().load()
+        pt = ds.sel(K_Rp=float(tip["K_Rp"]), K_Rf=float(tip["K_Rf"]))
+        assert float(tip["spectral_abscissa"]) == pytest.approx(
+            float(pt.spectral_abscissa), rel=1e-5)
+        assert tip["stable"] == str(bool(pt.stable))
+        assert set(ds.data_vars) <= set(tip)
         assert severe_console(d.get_log("browser")) == []
         urls = [u for u in _requests(d.get_log("performance")) if not u.startswith(_LOCAL)]
         assert urls == []

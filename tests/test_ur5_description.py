@@ -258,7 +258,7 @@ def test_report_names_the_robot_of_each_validated_point():
              "reduced": {"stable": True}, "mujoco": {"stable": True}, "agree": True},
             {"label": "deep stable", "point": {"K_Rp": 1.0}, "reduced": {"stable": True},
              "mujoco": {"stable": True}, "agree": True}]          # written before issue 14
-    (sec,) = _validation_sections(SimpleNamespace(validation=recs))
+    (sec,) = _validation_sections(SimpleNamespace(validation=recs, validation_dir=None))
     table = sec.tables[0]
     col = table.columns.index("robot")
     assert [row[col] for row in table.rows] == ["ur5-description", "ur5-light"]

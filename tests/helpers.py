@@ -33,3 +33,39 @@ def eig_abscissa(p: CoupledParams, environment: str = "none") -> float:
 def assert_allclose(actual, desired, rtol=1e-9, atol=0.0, err_msg=""):
     np.testing.assert_allclose(np.asarray(actual), np.asarray(desired), rtol=rtol, atol=atol,
                                err_msg=err_msg)
+
+
+#: A small analysis-only sweep (11 x 16 points of the paper's plane), shared by the run
+#: integrity, Dask and parallel tests.
+SMALL_SWEEP = """
+[model]
+K_Rd = 10.0
+x_Hr = 0.1
+
+[sweep.K_Rp]
+start = 0.0
+stop = 10.0
+num = 11
+
+[sweep.K_Rf]
+start = -5.0
+stop = 10.0
+num = 16
+"""
+
+#: The issue's mass-spring-damper as a `linear` kind ([model] and its parameters; a test
+#: appends its own [sweep] tables).
+LINEAR_MODEL = """
+[model]
+kind = "linear"
+states = ["x", "v"]
+A = [["0", "1"], ["-k/m", "-c/m"]]
+b = ["0", "k*x_r/m"]
+x0 = [0.0, 0.0]
+
+[model.parameters]
+k = 100.0
+m = 2.0
+c = 5.0
+x_r = 0.1
+"""

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import xarray as xr
 from click.testing import CliRunner
+from helpers import SMALL_SWEEP
 
 from hrcmap.cli import cli
 from hrcmap.sweeps import open_run
@@ -23,21 +24,7 @@ from hrcmap.sweeps import open_run
 ROOT = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).with_name("dask")
 # Analysis only (the workers compile one kernel, not the simulator's): 22 chunks.
-CONFIG = """
-[model]
-K_Rd = 10.0
-x_Hr = 0.1
-
-[sweep.K_Rp]
-start = 0.0
-stop = 10.0
-num = 11
-
-[sweep.K_Rf]
-start = -5.0
-stop = 10.0
-num = 16
-"""
+CONFIG = SMALL_SWEEP
 
 
 def run(*args):

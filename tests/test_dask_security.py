@@ -15,25 +15,12 @@ import pytest
 import xarray as xr
 from click.testing import CliRunner
 from distributed import Client, LocalCluster, Security
+from helpers import SMALL_SWEEP
 
 from hrcmap.cli import cli
 from hrcmap.sweeps import _run, open_run
 
-CONFIG = """
-[model]
-K_Rd = 10.0
-x_Hr = 0.1
-
-[sweep.K_Rp]
-start = 0.0
-stop = 10.0
-num = 11
-
-[sweep.K_Rf]
-start = -5.0
-stop = 10.0
-num = 16
-"""
+CONFIG = SMALL_SWEEP
 CHUNK = ["--chunk-points", "40"]  # 6 chunks
 
 

@@ -18,6 +18,7 @@ import pytest
 from bokeh.document import Document
 from browser import DEEP_QUERY, chrome, severe_console, wait_for
 from click.testing import CliRunner
+from helpers import LINEAR_MODEL
 from selenium.webdriver import ActionChains
 from selenium.webdriver.common.actions.action_builder import ActionBuilder
 from selenium.webdriver.support.ui import Select
@@ -245,18 +246,7 @@ def test_explore_page_hover_click_and_slider(server, run4, browser, tmp_path):
 # --------------------------------------------------------------------------- every kind
 
 
-LINEAR = """
-[model]
-kind = "linear"
-states = ["x", "v"]
-A = [["0", "1"], ["-k/m", "-c/m"]]
-b = ["0", "k*x_r/m"]
-x0 = [0.0, 0.0]
-[model.parameters]
-k = 100.0
-m = 2.0
-c = 5.0
-x_r = 0.1
+LINEAR = LINEAR_MODEL + """
 [sweep.k]
 start = 10.0
 stop = 200.0

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import LINEAR_MODEL
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -115,20 +116,7 @@ def test_admittance_without_filter_is_the_coupled_kind_under_the_mapping():
                                   ref["boundary"][unstable] == 1)
 
 
-LINEAR = """
-[model]
-kind = "linear"
-states = ["x", "v"]
-A = [["0", "1"], ["-k/m", "-c/m"]]
-b = ["0", "k*x_r/m"]
-x0 = [0.0, 0.0]
-
-[model.parameters]
-k = 100.0
-m = 2.0
-c = 5.0
-x_r = 0.1
-
+LINEAR = LINEAR_MODEL + """
 [sweep.k]
 start = 0.0
 stop = 1000.0

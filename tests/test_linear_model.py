@@ -6,24 +6,12 @@ import tomllib
 import jax
 import numpy as np
 import pytest
+from helpers import LINEAR_MODEL
 
 from hrcmap import InputError
 from hrcmap.kinds._linear_model import parse_linear_model
 
-TOML = """
-[model]
-kind = "linear"
-states = ["x", "v"]
-A = [["0", "1"], ["-k/m", "-c/m"]]
-b = ["0", "k*x_r/m"]
-x0 = [0.0, 0.0]
-
-[model.parameters]
-k = 100.0
-m = 2.0
-c = 5.0
-x_r = 0.1
-"""
+TOML = LINEAR_MODEL
 
 
 def msd():

@@ -151,14 +151,24 @@ def test_hrcmap_never_forces_a_matplotlib_backend(tmp_path):
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_and_prints_the_right_numbers(path, tmp_path):
-    nb = nbformat.read(path, as_version=4)
-    # First cell: prove the kernel is this interpreter (jupyter_client runs a kernelspec
-    # whose argv starts with "python" with sys.executable).
-    nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.prefix)"))
-    client = NotebookClient(nb, timeout=600, kernel_name="python3",
-                            resources={"metadata": {"path": str(tmp_path)}})
+    from nbclient.exceptions import CellTimeoutError, DeadKernelError
+
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
-    client.execute(env=env)
+    for attempt in (1, 2):
+        nb = nbformat.read(path, as_version=4)
+        # First cell: prove the kernel is this interpreter (jupyter_client runs a kernelspec
+        # whose argv starts with "python" with sys.executable).
+        nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.prefix)"))
+        client = NotebookClient(nb, timeout=300, kernel_name="python3",
+                                resources={"metadata": {"path": str(tmp_path)}})
+        try:
+            client.execute(env=env)
+            break
+        except (CellTimeoutError, DeadKernelError, TimeoutError):
+            # A kernel that stops answering (seen once: an idle kernel, no cell running)
+            # is the kernel machinery's fault, not the notebook's: one fresh kernel more.
+            if attempt == 2:
+                raise
     first = nb.cells[0].outputs[0]["text"].strip()
     assert first == sys.prefix  # the venv's prefix, not the base interpreter's
     text, figures, widgets = [], 0, 0

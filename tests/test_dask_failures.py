@@ -1,11 +1,14 @@
 """A Dask worker that dies mid-sweep costs nothing: a scheduler and two worker processes
 (``dask scheduler``, ``dask worker``, loopback only), one worker SIGKILLed once the first
 chunk is written; the scheduler reruns its tasks on the other, and the store is the same
-as a local run's."""
+as a local run's. A scheduler that dies mid-sweep ends the sweep with one line (exit 1),
+and ``--resume`` completes the same store."""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -14,10 +17,12 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 import xarray as xr
 from click.testing import CliRunner
 from helpers import SMALL_SWEEP
 
+from hrcmap import InputError
 from hrcmap.cli import cli
 from hrcmap.sweeps import open_run
 
@@ -105,3 +110,99 @@ def test_worker_killed_mid_sweep_gives_the_same_store(tmp_path):
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
+
+
+def chunk_files(run_dir: Path) -> dict[str, str]:
+    """sha256 of every file of the store but the root metadata (its attrs hold the version)."""
+    store = run_dir / "sweep.zarr"
+    return {str(p.relative_to(store)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(store.rglob("*")) if p.is_file() and p.name != "zarr.json"}
+
+
+def stop(procs) -> None:
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+
+
+def cluster(env, n_workers: int = 1):
+    """A ``dask scheduler`` and `n_workers` ``dask worker`` processes on 127.0.0.1."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
+                   env=env)]
+    procs += [start("worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
+                    "--no-dashboard", env=env) for _ in range(n_workers)]
+    try:
+        wait_for_workers(address, n_workers)
+    except BaseException:
+        stop(procs)
+        raise
+    return address, procs
+
+
+def test_scheduler_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
+    config = tmp_path / "sweep.toml"
+    # 20 x 16 points in chunks of 8: 40 chunks, still running when the first is written.
+    config.write_text(CONFIG.replace("num = 11", "num = 20"))
+    n_chunks = 40
+    args = [config, "--chunk-points", "8", "--quiet"]
+    local = tmp_path / "local"
+    res = run("sweep", *args, "--out", local, "--workers", 1)
+    assert res.exit_code == 0, res.output
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = tmp_path / "dask"
+    markers = out / "chunks"
+    address, procs = cluster(env)
+    try:
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", "hrcmap.cli", "sweep", *map(str, args), "--out", str(out),
+             "--executor", "dask", "--scheduler", address], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, start_new_session=True)
+        procs.append(sweep)
+        deadline = time.time() + 300
+        while (time.time() < deadline and sweep.poll() is None
+               and not list(markers.glob("*.done"))):
+            time.sleep(0.005)
+        os.kill(procs[0].pid, signal.SIGKILL)
+        # A hang guard, not a timing assertion: without one the sweep would wait forever.
+        stdout, stderr = sweep.communicate(timeout=120)
+        procs[1].wait(timeout=60)  # a worker without a nanny leaves with its scheduler
+        written = len(list(markers.glob("*.done")))  # its task in flight may have finished
+    finally:
+        stop(procs)
+
+    assert 1 <= written < n_chunks  # the kill landed mid-sweep
+    assert sweep.returncode == 1, stderr  # a run failure, not bad input
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    said = re.match(rf"error: --scheduler: lost the connection to {address} with (\d+) of "
+                    rf"{n_chunks} chunks written to ", lines[0])
+    assert said and 1 <= int(said[1]) <= written, stderr
+    assert "--resume" in lines[0] and "Traceback" not in stderr and stdout == ""
+    # What was written is a readable, verified, unfinished run.
+    partial = open_run(out, verify=True)["spectral_abscissa"].load()
+    ref = open_run(local)["spectral_abscissa"].load()
+    assert bool(ref.notnull().all())  # so NaN in `partial` marks an unwritten chunk only
+    assert int(partial.notnull().sum()) == 8 * written
+    xr.testing.assert_identical(partial, ref.where(partial.notnull()))
+    with pytest.raises(InputError):
+        open_run(out, require_complete=True)
+    res = run("check", out)
+    assert res.exit_code == 1
+    assert f"{n_chunks - written} of {n_chunks} chunks not computed" in res.output, res.output
+
+    # Resume (here with the local executor: the Dask path is the other test's): only the
+    # missing chunks run, and the store is the local run's, byte for byte.
+    res = run("sweep", *args, "--out", out, "--resume", "--workers", 1)
+    assert res.exit_code == 0, res.output
+    assert run("check", out).exit_code == 0
+    assert chunk_files(out) == chunk_files(local)
+    xr.testing.assert_identical(open_run(out).load(), open_run(local).load())

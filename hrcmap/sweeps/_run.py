@@ -337,7 +337,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
       ``tls://``).
 
     Raises :class:`InputError` for bad input (nothing written) and
-    :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten.
+    :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten or the
+    scheduler was lost (the chunks written are kept for `resume`).
     """
     if executor not in EXECUTORS:
         raise InputError("--executor", f"unknown executor '{executor}'; choose one of "
@@ -583,12 +584,73 @@ def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:
 
 
 def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
-    from distributed import as_completed
+    """Submit every chunk to the cluster and wait for them, never longer than the cluster
+    lives.
+
+    A scheduler that dies (or whose connection breaks: ``distributed.comm.timeouts.tcp``,
+    30 s by default, bounds how long a silent one goes unnoticed) makes the client cancel
+    every future at once; a task that killed ``distributed.scheduler.allowed-failures``
+    workers fails with ``KilledWorker``. Both are a :class:`RunError` (one line, exit 1):
+    the chunks already written keep their markers, and ``--resume`` runs the rest.
+    """
+    import queue
+
+    from distributed import KilledWorker
 
     points = 0
+    address = client.scheduler.address
+    finished: queue.SimpleQueue = queue.SimpleQueue()
     futures = [client.submit(run_chunk, str(out.resolve()), cfg.raw, plan.chunks, cid,
                              pure=False) for cid in todo]
-    for fut in as_completed(futures):
-        points += fut.result()
+    for fut in futures:
+        fut.add_done_callback(finished.put)  # also called when the future is cancelled
+    for _ in futures:
+        while True:
+            try:
+                fut = finished.get(timeout=1.0)
+                break
+            except queue.Empty:
+                # A future submitted while the client was already reconnecting is never
+                # cancelled: the client's state is the ground truth.
+                if client.status != "running":
+                    _lost_scheduler(client, address, out, plan)
+        if fut.status == "cancelled":
+            _lost_scheduler(client, address, out, plan)
+        try:
+            points += fut.result()
+        except KilledWorker as exc:
+            _close_quietly(client)
+            raise RunError("--executor", f"a chunk's task was lost with every worker that ran "
+                                         f"it ({exc.__class__.__name__}: see the workers' logs "
+                                         "for the cause, e.g. memory); the chunks written are "
+                                         f"kept in {out}: rerun with --resume") from None
         bar.update(1)
     return points
+
+
+def _close_quietly(client) -> None:
+    """Close a client whose scheduler is gone without distributed's log tracebacks (its
+    reconnection loop logs its own cancellation): the caller reports one line."""
+    import logging
+
+    names = ["distributed"] + [n for n in logging.root.manager.loggerDict
+                               if n.startswith("distributed.")]
+    levels = {n: logging.getLogger(n).level for n in names}
+    try:
+        for n in names:
+            logging.getLogger(n).setLevel(logging.CRITICAL + 1)
+        client.close(timeout=10)
+    except Exception:  # closing a broken client: its errors say nothing new
+        pass
+    finally:
+        for n, level in levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
+def _lost_scheduler(client, address: str, out, plan):
+    _close_quietly(client)
+    written = len(done_chunks(out, plan.count))
+    raise RunError("--scheduler", f"lost the connection to {address} with {written} of "
+                                  f"{plan.count} chunks written to {out}; restart the "
+                                  "scheduler and its workers (or use the local "
+                                  "executor) and rerun with --resume")

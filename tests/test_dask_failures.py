@@ -206,3 +206,27 @@ def test_scheduler_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
     assert run("check", out).exit_code == 0
     assert chunk_files(out) == chunk_files(local)
     xr.testing.assert_identical(open_run(out).load(), open_run(local).load())
+
+
+def test_no_worker_within_the_schedulers_timeout_is_one_line(tmp_path):
+    """A cluster whose workers never come (a queue that holds the jobs) and whose scheduler
+    sets ``no-workers-timeout``: the tasks fail there, and the sweep says so in one line."""
+    import dask
+    from distributed import LocalCluster
+
+    config = tmp_path / "sweep.toml"
+    config.write_text(CONFIG)
+    out = tmp_path / "run"
+    with dask.config.set({"distributed.scheduler.no-workers-timeout": "1s"}), \
+            LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1",
+                         dashboard_address=None,
+                         scheduler_kwargs={"dashboard": False,
+                                           "dashboard_address": "127.0.0.1:0"}) as cluster:
+        res = run("sweep", config, "--out", out, "--quiet", "--chunk-points", "40",
+                  "--executor", "dask", "--scheduler", cluster.scheduler_address)
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert res.exit_code == 1, res.output
+    assert len(lines) == 1 and lines[0].startswith(
+        "error: --executor: a chunk's task found no worker to run it"), res.output
+    res = run("check", out)
+    assert res.exit_code == 1 and "6 of 6 chunks not computed" in res.output, res.output

@@ -590,12 +590,14 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
     A scheduler that dies (or whose connection breaks: ``distributed.comm.timeouts.tcp``,
     30 s by default, bounds how long a silent one goes unnoticed) makes the client cancel
     every future at once; a task that killed ``distributed.scheduler.allowed-failures``
-    workers fails with ``KilledWorker``. Both are a :class:`RunError` (one line, exit 1):
-    the chunks already written keep their markers, and ``--resume`` runs the rest.
+    workers fails with ``KilledWorker``, and one with no worker to run it for
+    ``distributed.scheduler.no-workers-timeout`` (a scheduler setting, off by default) with
+    ``NoWorkerError``. Each is a :class:`RunError` (one line, exit 1): the chunks already
+    written keep their markers, and ``--resume`` runs the rest.
     """
     import queue
 
-    from distributed import KilledWorker
+    from distributed.scheduler import KilledWorker, NoValidWorkerError, NoWorkerError
 
     points = 0
     address = client.scheduler.address
@@ -618,12 +620,13 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
             _lost_scheduler(client, address, out, plan)
         try:
             points += fut.result()
-        except KilledWorker as exc:
+        except (KilledWorker, NoValidWorkerError, NoWorkerError) as exc:
             _close_quietly(client)
-            raise RunError("--executor", f"a chunk's task was lost with every worker that ran "
-                                         f"it ({exc.__class__.__name__}: see the workers' logs "
-                                         "for the cause, e.g. memory); the chunks written are "
-                                         f"kept in {out}: rerun with --resume") from None
+            why = ("was lost with every worker that ran it (see the workers' logs, e.g. for "
+                   "memory)" if isinstance(exc, KilledWorker) else
+                   "found no worker to run it within the scheduler's no-workers-timeout")
+            raise RunError("--executor", f"a chunk's task {why}; the chunks written are kept "
+                                         f"in {out}: rerun with --resume") from None
         bar.update(1)
     return points
 

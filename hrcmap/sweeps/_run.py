@@ -589,7 +589,9 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
 
     A scheduler that dies (or whose connection breaks: ``distributed.comm.timeouts.tcp``,
     30 s by default, bounds how long a silent one goes unnoticed) makes the client cancel
-    every future at once; a task that killed ``distributed.scheduler.allowed-failures``
+    every future at once; one that hangs fails to answer a ping sent after
+    ``_PING_AFTER_S`` without a finished chunk, within ``distributed.comm.timeouts.connect``
+    (30 s by default). A task that killed ``distributed.scheduler.allowed-failures``
     workers fails with ``KilledWorker``, and one with no worker to run it for
     ``distributed.scheduler.no-workers-timeout`` (a scheduler setting, off by default) with
     ``NoWorkerError``. Each is a :class:`RunError` (one line, exit 1): the chunks already
@@ -606,16 +608,22 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                              pure=False) for cid in todo]
     for fut in futures:
         fut.add_done_callback(finished.put)  # also called when the future is cancelled
+    heard = time.monotonic()
     for _ in futures:
         while True:
             try:
                 fut = finished.get(timeout=1.0)
+                heard = time.monotonic()
                 break
             except queue.Empty:
                 # A future submitted while the client was already reconnecting is never
                 # cancelled: the client's state is the ground truth.
                 if client.status != "running":
                     _lost_scheduler(client, address, out, plan)
+                if time.monotonic() - heard > _PING_AFTER_S:
+                    if not _scheduler_answers(client):
+                        _lost_scheduler(client, address, out, plan, "got no answer from")
+                    heard = time.monotonic()
         if fut.status == "cancelled":
             _lost_scheduler(client, address, out, plan)
         try:
@@ -629,6 +637,27 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                                          f"in {out}: rerun with --resume") from None
         bar.update(1)
     return points
+
+
+#: Seconds without a finished chunk after which the scheduler is asked whether it is alive.
+_PING_AFTER_S = 10.0
+
+
+def _scheduler_answers(client) -> bool:
+    """Whether the scheduler answers within ``distributed.comm.timeouts.connect``.
+
+    A hung scheduler (stopped, or its event loop blocked) keeps its connections open, and
+    on one machine the kernel acknowledges for it, so no TCP timeout notices it.
+    """
+    import dask
+    from dask.utils import parse_timedelta
+
+    timeout = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
+    try:
+        client.sync(client.scheduler.identity, callback_timeout=timeout)
+    except Exception:  # a timeout, a closed comm: either way no scheduler to wait for
+        return False
+    return True
 
 
 def _close_quietly(client) -> None:
@@ -650,10 +679,10 @@ def _close_quietly(client) -> None:
             logging.getLogger(n).setLevel(level)
 
 
-def _lost_scheduler(client, address: str, out, plan):
+def _lost_scheduler(client, address: str, out, plan, what: str = "lost the connection to"):
     _close_quietly(client)
     written = len(done_chunks(out, plan.count))
-    raise RunError("--scheduler", f"lost the connection to {address} with {written} of "
+    raise RunError("--scheduler", f"{what} {address} with {written} of "
                                   f"{plan.count} chunks written to {out}; restart the "
                                   "scheduler and its workers (or use the local "
                                   "executor) and rerun with --resume")

@@ -1,8 +1,8 @@
 """A Dask worker that dies mid-sweep costs nothing: a scheduler and two worker processes
 (``dask scheduler``, ``dask worker``, loopback only), one worker SIGKILLed once the first
 chunk is written; the scheduler reruns its tasks on the other, and the store is the same
-as a local run's. A scheduler that dies mid-sweep ends the sweep with one line (exit 1),
-and ``--resume`` completes the same store."""
+as a local run's. A scheduler that hangs or dies mid-sweep ends the sweep with one line
+(exit 1), and ``--resume`` completes the same store."""
 
 from __future__ import annotations
 
@@ -146,7 +146,44 @@ def cluster(env, n_workers: int = 1):
     return address, procs
 
 
-def test_scheduler_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
+def sweep_and_stop_scheduler(args, out, address, procs, signum, env):
+    """Start `hrcmap sweep` on the cluster, send its scheduler `signum` once a chunk more
+    than the run had is written; (exit code, stdout, stderr, chunks written at the end)."""
+    markers = out / "chunks"
+    before = len(list(markers.glob("*.done")))
+    try:
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", "hrcmap.cli", "sweep", *map(str, args), "--out", str(out),
+             "--executor", "dask", "--scheduler", address], env=env, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, start_new_session=True)
+        procs.append(sweep)
+        deadline = time.time() + 300
+        while (time.time() < deadline and sweep.poll() is None
+               and len(list(markers.glob("*.done"))) <= before):
+            time.sleep(0.005)
+        os.kill(procs[0].pid, signum)
+        # A hang guard, not a timing assertion: without one the sweep would wait forever.
+        stdout, stderr = sweep.communicate(timeout=120)
+        os.kill(procs[0].pid, signal.SIGKILL)  # a stopped scheduler too
+        procs[1].wait(timeout=60)  # a worker without a nanny leaves with its scheduler
+        written = len(list(markers.glob("*.done")))  # its task in flight may have finished
+    finally:
+        stop(procs)
+    assert before < written < 40  # the signal landed mid-sweep
+    return sweep.returncode, stdout, stderr, written
+
+
+def one_line(rc, stdout, stderr, address, what, written, n_chunks):
+    assert rc == 1, stderr  # a run failure, not bad input
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    said = re.match(rf"error: --scheduler: {what} {address} with (\d+) of {n_chunks} chunks "
+                    "written to ", lines[0])
+    assert said and int(said[1]) <= written, stderr
+    assert "--resume" in lines[0] and "Traceback" not in stderr and stdout == ""
+
+
+def test_scheduler_hung_or_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
     config = tmp_path / "sweep.toml"
     # 20 x 16 points in chunks of 8: 40 chunks, still running when the first is written.
     config.write_text(CONFIG.replace("num = 11", "num = 20"))
@@ -159,34 +196,20 @@ def test_scheduler_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
     out = tmp_path / "dask"
-    markers = out / "chunks"
+    # A hung scheduler (SIGSTOP: its connections stay open) is asked whether it lives after
+    # a heartbeat without a finished chunk, and given the connect timeout to answer.
+    hung_env = {**env, "DASK_DISTRIBUTED__CLIENT__HEARTBEAT": "1s",
+                "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "5s"}
     address, procs = cluster(env)
-    try:
-        sweep = subprocess.Popen(
-            [sys.executable, "-m", "hrcmap.cli", "sweep", *map(str, args), "--out", str(out),
-             "--executor", "dask", "--scheduler", address], env=env, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, start_new_session=True)
-        procs.append(sweep)
-        deadline = time.time() + 300
-        while (time.time() < deadline and sweep.poll() is None
-               and not list(markers.glob("*.done"))):
-            time.sleep(0.005)
-        os.kill(procs[0].pid, signal.SIGKILL)
-        # A hang guard, not a timing assertion: without one the sweep would wait forever.
-        stdout, stderr = sweep.communicate(timeout=120)
-        procs[1].wait(timeout=60)  # a worker without a nanny leaves with its scheduler
-        written = len(list(markers.glob("*.done")))  # its task in flight may have finished
-    finally:
-        stop(procs)
+    *said, written = sweep_and_stop_scheduler(args, out, address, procs, signal.SIGSTOP,
+                                              hung_env)
+    one_line(*said, address, "got no answer from", written, n_chunks)
+    # A killed one, while resuming on a fresh cluster.
+    address, procs = cluster(env)
+    *said, written = sweep_and_stop_scheduler([*args, "--resume"], out, address, procs,
+                                              signal.SIGKILL, env)
+    one_line(*said, address, "lost the connection to", written, n_chunks)
 
-    assert 1 <= written < n_chunks  # the kill landed mid-sweep
-    assert sweep.returncode == 1, stderr  # a run failure, not bad input
-    lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, stderr
-    said = re.match(rf"error: --scheduler: lost the connection to {address} with (\d+) of "
-                    rf"{n_chunks} chunks written to ", lines[0])
-    assert said and 1 <= int(said[1]) <= written, stderr
-    assert "--resume" in lines[0] and "Traceback" not in stderr and stdout == ""
     # What was written is a readable, verified, unfinished run.
     partial = open_run(out, verify=True)["spectral_abscissa"].load()
     ref = open_run(local)["spectral_abscissa"].load()
@@ -199,8 +222,8 @@ def test_scheduler_killed_mid_sweep_is_one_line_and_resume_completes(tmp_path):
     assert res.exit_code == 1
     assert f"{n_chunks - written} of {n_chunks} chunks not computed" in res.output, res.output
 
-    # Resume (here with the local executor: the Dask path is the other test's): only the
-    # missing chunks run, and the store is the local run's, byte for byte.
+    # Resume (here with the local executor: the Dask path is the other test's and the one
+    # above): only the missing chunks run, and the store is the local run's, byte for byte.
     res = run("sweep", *args, "--out", out, "--resume", "--workers", 1)
     assert res.exit_code == 0, res.output
     assert run("check", out).exit_code == 0

@@ -590,12 +590,13 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
     A scheduler that dies (or whose connection breaks: ``distributed.comm.timeouts.tcp``,
     30 s by default, bounds how long a silent one goes unnoticed) makes the client cancel
     every future at once; one that hangs fails to answer a ping sent after
-    ``_PING_AFTER_S`` without a finished chunk, within ``distributed.comm.timeouts.connect``
-    (30 s by default). A task that killed ``distributed.scheduler.allowed-failures``
-    workers fails with ``KilledWorker``, and one with no worker to run it for
-    ``distributed.scheduler.no-workers-timeout`` (a scheduler setting, off by default) with
-    ``NoWorkerError``. Each is a :class:`RunError` (one line, exit 1): the chunks already
-    written keep their markers, and ``--resume`` runs the rest.
+    ``distributed.client.heartbeat`` (5 s) without a finished chunk, within
+    ``distributed.comm.timeouts.connect`` (30 s by default). A task that killed
+    ``distributed.scheduler.allowed-failures`` workers fails with ``KilledWorker``, and one
+    with no worker to run it for ``distributed.scheduler.no-workers-timeout`` (a scheduler
+    setting, off by default) with ``NoWorkerError``. Each is a :class:`RunError` (one
+    line, exit 1): the chunks already written keep their markers, and ``--resume`` runs
+    the rest.
     """
     import queue
 
@@ -608,6 +609,7 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                              pure=False) for cid in todo]
     for fut in futures:
         fut.add_done_callback(finished.put)  # also called when the future is cancelled
+    ping_after = _seconds("distributed.client.heartbeat")
     heard = time.monotonic()
     for _ in futures:
         while True:
@@ -620,7 +622,7 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                 # cancelled: the client's state is the ground truth.
                 if client.status != "running":
                     _lost_scheduler(client, address, out, plan)
-                if time.monotonic() - heard > _PING_AFTER_S:
+                if time.monotonic() - heard > ping_after:
                     if not _scheduler_answers(client):
                         _lost_scheduler(client, address, out, plan, "got no answer from")
                     heard = time.monotonic()
@@ -639,8 +641,11 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
     return points
 
 
-#: Seconds without a finished chunk after which the scheduler is asked whether it is alive.
-_PING_AFTER_S = 10.0
+def _seconds(key: str) -> float:
+    import dask
+    from dask.utils import parse_timedelta
+
+    return parse_timedelta(dask.config.get(key), "s")
 
 
 def _scheduler_answers(client) -> bool:
@@ -649,12 +654,9 @@ def _scheduler_answers(client) -> bool:
     A hung scheduler (stopped, or its event loop blocked) keeps its connections open, and
     on one machine the kernel acknowledges for it, so no TCP timeout notices it.
     """
-    import dask
-    from dask.utils import parse_timedelta
-
-    timeout = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s")
     try:
-        client.sync(client.scheduler.identity, callback_timeout=timeout)
+        client.sync(client.scheduler.identity,
+                    callback_timeout=_seconds("distributed.comm.timeouts.connect"))
     except Exception:  # a timeout, a closed comm: either way no scheduler to wait for
         return False
     return True

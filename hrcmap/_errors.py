@@ -35,6 +35,9 @@ class InputError(ValueError):
         self.message = _one_line(message)
         super().__init__(f"{self.field}: {self.message}")
 
+    def __reduce__(self):  # pickled by worker processes: rebuilt from both fields
+        return type(self), (self.field, self.message)
+
 
 class RunError(Exception):
     """A run that could not be completed as asked (not bad input): one line, exit code 1.
@@ -49,6 +52,9 @@ class RunError(Exception):
         self.field = _one_line(field)
         self.message = _one_line(message)
         super().__init__(f"{self.field}: {self.message}")
+
+    def __reduce__(self):
+        return type(self), (self.field, self.message)
 
 
 def suggest(name: str, choices) -> str:

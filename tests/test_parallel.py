@@ -1,13 +1,22 @@
-"""The local executor on several threads (``--workers N``): the same store, bit for bit, as
-one worker; chunks really run at the same time; a failing chunk stops the run cleanly and
-``--resume`` finishes it; bad worker counts are one-line errors that write nothing."""
+"""The local executor (``--workers N``): forked one-core processes from the command line,
+threads where JAX already runs in the process. Either way the same store, bit for bit, as
+one worker; chunks really run at the same time (in distinct processes, each with one XLA
+compute thread); a failing chunk or a dead worker stops the run with one line and
+``--resume`` finishes it; bad worker counts are one-line errors that write nothing. New
+stores use the blosc-lz4 codec, a resumed older run keeps the codec its store declares."""
 
 from __future__ import annotations
 
 import errno
 import hashlib
 import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -15,7 +24,9 @@ import xarray as xr
 from click.testing import CliRunner
 
 from hrcmap.cli import cli
-from hrcmap.sweeps import _run, open_run
+from hrcmap.sweeps import _run, _zarr, open_run
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SMALL = ["--set", "sweep.K_Rp.num=11", "--set", "sweep.K_Rf.num=16",
          "--set", "simulate.duration=0.5", "--chunk-points", "40"]  # 6 chunks, simulated
@@ -43,8 +54,18 @@ def one_line_error(res, code=2):
     return lines[0]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def threads_in_process():
+    """Sweeps run in this (pytest) process take the thread path whatever the environment
+    (a JAX_COMPILATION_CACHE_DIR would send them to forked workers); the process path is
+    tested in fresh interpreters below."""
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(_run, "_fork_safe", lambda: False)
+        yield
+
+
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
+def reference(tmp_path_factory, threads_in_process):
     out = tmp_path_factory.mktemp("ref") / "run"
     res = sweep(out, "--workers", 1)
     assert res.exit_code == 0, res.output
@@ -121,3 +142,157 @@ def test_bad_worker_count_is_one_line_and_writes_nothing(tmp_path, extra, needle
     line = one_line_error(sweep(out, *extra))
     assert line.startswith("error: --workers: ") and needle in line
     assert not out.exists()
+
+
+# ----------------------------------------------- worker processes (the command line's path)
+
+#: Runs the CLI in a fresh interpreter (JAX not started: chunks go to forked workers) with
+#: run_chunk wrapped to log each chunk's process and XLA compute threads, and to meet,
+#: fail or die on demand (HRCMAP_TEST_MODE).
+_PROBE = textwrap.dedent("""
+    import errno, json, os, sys, time
+    from pathlib import Path
+    from hrcmap.sweeps import _run
+
+    LOG, MODE, REAL = Path(os.environ["TEST_LOG"]), os.environ.get("TEST_MODE"), _run.run_chunk
+
+    def probe(run_dir, raw, chunks, cid):
+        if MODE == "meet" and cid < 2:  # both chunks wait for each other: they overlap
+            (LOG / f"at-{cid}").touch()
+            t0 = time.monotonic()
+            while not (LOG / f"at-{1 - cid}").exists():
+                assert time.monotonic() - t0 < 120, "the other chunk never started"
+                time.sleep(0.01)
+        if MODE == "enospc" and cid == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(run_dir))
+        if MODE == "die" and cid == 3:
+            os._exit(3)  # a worker killed mid-run
+        if MODE == "hang" and cid < 2:  # the test kills the parent meanwhile
+            (LOG / f"hang-{cid}").write_text(str(os.getpid()))
+            time.sleep(600)
+        n = REAL(run_dir, raw, chunks, cid)
+        eigen = sum(open(f"/proc/self/task/{t}/comm").read().strip() == "tf_XLAEigen"
+                    for t in os.listdir("/proc/self/task"))
+        (LOG / f"{cid}.json").write_text(json.dumps({"pid": os.getpid(), "eigen": eigen}))
+        return n
+
+    _run.run_chunk = probe
+    (LOG / "main.json").write_text(json.dumps({"pid": os.getpid()}))
+    from hrcmap.cli import main
+    main(sys.argv[1:])
+""")
+
+
+@pytest.fixture(scope="module")
+def jax_cache(tmp_path_factory):
+    """One compilation cache for the module's CLI processes (compiled once, then read)."""
+    return tmp_path_factory.mktemp("jax-cache")
+
+
+def cli_process(out, log, jax_cache, *extra, mode="", wait=True):
+    log.mkdir(exist_ok=True)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
+        "JAX_COMPILATION_CACHE_DIR": str(jax_cache), "TEST_LOG": str(log), "TEST_MODE": mode}
+    cmd = [sys.executable, "-c", _PROBE, "sweep", "--example", "zhao2023-fig4", "--out",
+           str(out), "--quiet", *SMALL, *map(str, extra)]
+    if not wait:
+        return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+
+
+def one_line_stderr(proc, code):
+    lines = [ln for ln in (proc.stdout + proc.stderr).splitlines() if ln.strip()]
+    assert proc.returncode == code, proc.stdout + proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stdout + proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_processes_give_the_same_store_and_overlap(reference, tmp_path, jax_cache, workers):
+    out, log = tmp_path / "run", tmp_path / "log"
+    proc = cli_process(out, log, jax_cache, "--workers", workers,
+                       mode="meet" if workers == 2 else "")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert chunk_files(out) == chunk_files(reference)
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["complete"] and man["last_session"]["workers"] == workers
+    main = json.loads((log / "main.json").read_text())["pid"]
+    chunks = [json.loads((log / f"{c}.json").read_text()) for c in range(6)]
+    pids = {c["pid"] for c in chunks}
+    assert main not in pids and len(pids) == workers  # forked workers, one per --workers
+    assert all(c["eigen"] == 1 for c in chunks)  # each worker is one core of XLA
+
+
+def test_process_failure_and_dead_worker_are_one_line_and_resume(reference, tmp_path,
+                                                                  jax_cache):
+    out, log = tmp_path / "run", tmp_path / "log"
+    line = one_line_stderr(cli_process(out, log, jax_cache, "--workers", 2, mode="enospc"), 2)
+    assert "No space left" in line
+    assert not (out / "chunks" / "3.done").exists()
+    line = one_line_stderr(cli_process(out, log, jax_cache, "--workers", 2, "--resume",
+                                       mode="die"), 1)
+    assert line.startswith("error: --workers: a worker process died") and "--resume" in line
+    assert not json.loads((out / "manifest.json").read_text()).get("complete")
+    proc = cli_process(out, log, jax_cache, "--workers", 2, "--resume")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert chunk_files(out) == chunk_files(reference)
+
+
+def test_killed_parent_takes_its_workers_and_the_lock_with_it(reference, tmp_path,
+                                                                jax_cache):
+    out, log = tmp_path / "run", tmp_path / "log"
+    proc = cli_process(out, log, jax_cache, "--workers", 2, mode="hang", wait=False)
+    hung = [log / "hang-0", log / "hang-1"]
+    deadline = time.monotonic() + 300
+    while not all(h.exists() and h.read_text() for h in hung):
+        assert time.monotonic() < deadline and proc.poll() is None, "workers never started"
+        time.sleep(0.05)
+    workers = [int(h.read_text()) for h in hung]
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{w}").exists() for w in workers):  # gone, not orphaned
+        assert time.monotonic() < deadline, "a worker outlived its parent"
+        time.sleep(0.05)
+    done = cli_process(out, log, jax_cache, "--workers", 2, "--resume")
+    assert done.returncode == 0, done.stdout + done.stderr  # the lock went with them
+    assert chunk_files(out) == chunk_files(reference)
+
+
+# ----------------------------------------------------------------------------- the codec
+
+def codecs(run_dir: Path) -> dict[str, list[str]]:
+    """Each data variable's codec names, as its zarr.json declares them."""
+    store = run_dir / "sweep.zarr"
+    return {p.parent.name: [c["name"] for c in json.loads(p.read_text())["codecs"]]
+            for p in store.glob("*/zarr.json") if p.parent.name not in ("K_Rp", "K_Rf")}
+
+
+def test_new_stores_use_blosc_lz4(reference):
+    found = codecs(reference)
+    assert len(found) >= 12 and all(c == ["bytes", "blosc"] for c in found.values())
+    meta = json.loads((reference / "sweep.zarr" / "stable" / "zarr.json").read_text())
+    assert meta["codecs"][1]["configuration"]["cname"] == "lz4"
+    assert meta["codecs"][1]["configuration"]["shuffle"] == "shuffle"
+
+
+def test_resumed_old_run_keeps_its_codec(reference, tmp_path, monkeypatch):
+    """A run started by hrcmap 0.1 (zstd level 0) goes on writing zstd when resumed: its
+    chunks are those of a whole zstd run, and they read back as the blosc run's values."""
+    import zarr.codecs as zc
+
+    old = [zc.ZstdCodec(level=0)]
+    with monkeypatch.context() as m:
+        m.setattr(_zarr, "_compressors", lambda like=None: old)
+        whole = tmp_path / "whole"
+        assert sweep(whole, "--workers", 1).exit_code == 0
+        part = tmp_path / "part"
+        assert sweep(part, "--workers", 1, "--max-chunks", 2).exit_code == 0
+    assert len(list((part / "chunks").glob("*.done"))) == 2
+    res = sweep(part, "--workers", 2, "--resume")  # today's code, default codec blosc
+    assert res.exit_code == 0, res.output
+    assert all(c == ["bytes", "zstd"] for c in codecs(part).values())
+    assert chunk_files(part) == chunk_files(whole)
+    xr.testing.assert_identical(open_run(part).load(), open_run(reference).load())

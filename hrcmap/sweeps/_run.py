@@ -2,13 +2,15 @@
 
 Data flow: config -> chunk plan -> (per chunk) grid points -> kind evaluator -> region
 write + marker. Each chunk is an independent task :func:`run_chunk`; the local executor
-runs them on ``--workers`` threads of this process, the Dask executor submits them to a
-cluster whose workers share the run directory. The run format itself (markers, manifest,
+runs them in ``--workers`` forked processes of one core each (threads of this process
+where JAX already runs in it), the Dask executor submits them to a cluster whose workers
+share the run directory. The run format itself (markers, manifest,
 lock) is owned by :mod:`._runs`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -23,6 +25,7 @@ import numpy as np
 from .._errors import InputError
 from ._config import SweepConfig, check_store_size, parse_config
 from ._runs import (
+    LOCK,
     MANIFEST,
     MARKERS,
     STORE,
@@ -329,9 +332,10 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     - `max_chunks`: stop after this many chunks (for tests of interruption).
     - `allow_large`: start a run whose estimated store exceeds the size limit or the free
       space (:func:`~hrcmap.sweeps._config.check_store_size`).
-    - `workers`: chunks computed at once by the local executor, in threads of this process
-      (JAX and the Zarr codecs release the GIL); default :func:`default_workers`. The store
-      is the same for any count: each chunk is computed and written by one thread.
+    - `workers`: chunks computed at once by the local executor, each in a forked process
+      of one core (threads of this process instead where JAX has already started in it:
+      :func:`_fork_safe`); default :func:`default_workers`. The store is the same for any
+      count: each chunk is computed and written by one worker.
     - `tls`: TLS files for a remote `scheduler`, ``{"ca": path, "cert": path, "key": path}``
       (a :class:`distributed.Security` with encryption required; the address must be
       ``tls://``).
@@ -534,6 +538,8 @@ def _execute(out, cfg, plan, todo, client, progress, workers: int = 1) -> int:
     try:
         if client is not None:
             points = _execute_dask(out, cfg, plan, todo, client, bar)
+        elif todo and _fork_safe():
+            points = _execute_processes(out, cfg, plan, todo, bar, workers)
         elif workers <= 1 or len(todo) <= 1:
             for cid in todo:
                 points += run_chunk(out, cfg.raw, plan.chunks, cid)
@@ -546,39 +552,134 @@ def _execute(out, cfg, plan, todo, client, progress, workers: int = 1) -> int:
     return points
 
 
-def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:
-    """Chunks on `workers` threads; the first failure cancels what has not started.
+def _fork_safe() -> bool:
+    """Chunks run in forked worker processes: Linux, JAX's runtime not started in this
+    process, and a persistent compilation cache for the workers to read their kernels from.
 
-    Threads, not processes: the kernels are XLA calls and the writes Zarr codecs, both of
-    which release the GIL, and threads share one compiled kernel (a process would import
-    JAX and compile again, ~2 s each). Each chunk is written by exactly one thread, and
-    its marker after its files, as in the serial loop.
+    A forked child that used a runtime whose threads it did not inherit could deadlock;
+    the command line never starts JAX before the chunks run, and keeps a compilation cache.
+    Without a cache every worker would compile the kernels again (1-2 s each), more than
+    a small sweep's compute. Otherwise (a notebook or test session that has used JAX, an
+    API caller without a cache) chunks run on threads of this process. ``_backends`` is
+    JAX's private registry of started runtimes: if it goes away this answers False
+    (threads), which is always safe.
     """
-    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+    if not sys.platform.startswith("linux"):
+        return False
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    if bridge is not None and getattr(bridge, "_backends", True):
+        return False
+    jax = sys.modules.get("jax")
+    cache = (jax.config.jax_compilation_cache_dir if jax is not None
+             else os.environ.get("JAX_COMPILATION_CACHE_DIR"))
+    return bool(cache)
 
-    cfg = _parsed(cfg.raw)  # parse once here, not in two threads at the same time
-    points = 0
-    pool = ThreadPoolExecutor(max_workers=min(workers, len(todo)),
-                              thread_name_prefix="hrcmap-chunk")
-    pending = set()
+
+def _one_core_worker(parent: int, lock: str) -> None:
+    """Initialise a worker process: it dies with its parent, does not hold the run's lock,
+    leaves Ctrl-C to the parent, and runs one core's worth of JAX.
+
+    A parent killed mid-run (SIGKILL, out of memory) takes its workers with it, so that no
+    orphan goes on writing while ``--resume`` runs; and the lock's file descriptor, which a
+    fork copies, is closed here, so that the lock ends with the parent (it is the parent's
+    ``flock``; closing a copy does not release it). XLA sizes its compute pool by the CPUs
+    this process may run on when its runtime starts, and uses all of them for one kernel;
+    a worker is one core, so the runtime starts under a one-CPU affinity, which is then
+    given back to every thread (the scheduler keeps moving workers to idle cores).
+    """
+    import ctypes
+    import signal
+
+    with contextlib.suppress(OSError, AttributeError):  # Linux: PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before the line above
+        os._exit(1)
+    for fd in os.listdir("/proc/self/fd"):
+        with contextlib.suppress(OSError):
+            if os.readlink(f"/proc/self/fd/{fd}") == lock:
+                os.close(int(fd))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the run, once
+    cpus = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cpus)})
     try:
-        it = iter(todo)
-        # Keep at most 2 chunks a worker in flight: memory stays set by --chunk-points.
-        for cid in it:
-            pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, cid))
-            if len(pending) >= 2 * workers:
-                break
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                points += fut.result()  # re-raises a chunk's error here
-                bar.update(1)
-                bar.set_postfix(points=points)
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, nxt))
+        import jax
+
+        jax.devices()  # starts the CPU runtime: its compute pool has one thread
+    finally:
+        for tid in os.listdir("/proc/self/task"):
+            with contextlib.suppress(OSError):  # a thread that has just ended
+                os.sched_setaffinity(int(tid), cpus)
+
+
+def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
+    """Chunks in `workers` forked processes of one core each (:func:`_one_core_worker`).
+
+    Forked, not spawned: a child inherits the imported modules and the parsed config
+    (no second start-up), and compiles nothing when JAX's persistent compilation cache
+    holds the kernel (the command line keeps one). Each chunk is computed and written by
+    exactly one process, its marker after its files, so the store is the one a single
+    worker writes. A worker that dies (killed, out of memory) stops the run with a
+    :class:`RunError`; ``--resume`` recomputes what it left unfinished.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    _parsed(cfg.raw)  # parsed once, here: every child inherits it
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))),
+                               mp_context=multiprocessing.get_context("fork"),
+                               initializer=_one_core_worker,
+                               initargs=(os.getpid(), str((Path(out) / LOCK).resolve())))
+    try:
+        return _run_pool(pool, out, cfg, plan, todo, bar, workers)
+    except BrokenProcessPool:
+        raise RunError("--workers", f"a worker process died during the run ({out}); rerun "
+                                    "with --resume to compute the chunks it left") from None
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:
+    """Chunks on `workers` threads of this process (where workers cannot be forked).
+
+    JAX already runs each kernel on every core here, and the chunks' host work (Zarr
+    writes, NumPy) overlaps across threads only where it releases the GIL. Each chunk is
+    written by exactly one thread, and its marker after its files, as in the serial loop.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    cfg = _parsed(cfg.raw)  # parse once here, not in two threads at the same time
+    pool = ThreadPoolExecutor(max_workers=min(workers, len(todo)),
+                              thread_name_prefix="hrcmap-chunk")
+    try:
+        return _run_pool(pool, out, cfg, plan, todo, bar, workers)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_pool(pool, out, cfg, plan, todo, bar, workers: int) -> int:
+    """Feed `todo` to `pool`; the first failure re-raises here (the caller cancels the rest).
+
+    At most 2 chunks a worker are in flight: memory stays set by ``--chunk-points``.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    points = 0
+    pending = set()
+    it = iter(todo)
+    for cid in it:
+        pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, cid))
+        if len(pending) >= 2 * workers:
+            break
+    while pending:
+        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            points += fut.result()  # re-raises a chunk's error here
+            bar.update(1)
+            bar.set_postfix(points=points)
+            nxt = next(it, None)
+            if nxt is not None:
+                pending.add(pool.submit(run_chunk, out, cfg.raw, plan.chunks, nxt))
     return points
 
 

@@ -2,45 +2,74 @@
 
 The store is created once, with every variable's full shape and the chunk layout of the
 run, and without data (a dask-backed template written with ``compute=False``). Each chunk
-of work then writes exactly one Zarr chunk of every variable with
-``to_zarr(region=...)``; the run layer (:mod:`._runs`) then records the chunk files'
-checksums in the chunk's marker. Chunk writes are aligned to Zarr chunks, so independent
-workers never write the same Zarr chunk file.
+of work then writes exactly one Zarr chunk of every variable, through zarr directly (the
+store's own array metadata: its codec, fill values); the run layer (:mod:`._runs`) then
+records the chunk files' checksums in the chunk's marker. Chunk writes are aligned to
+Zarr chunks, so independent workers never write the same Zarr chunk file.
+
+New stores compress with blosc lz4 and byte shuffle (:data:`CODEC`): on the 12 analysis
+variables it wrote ~2x faster than zstd level 0 (hrcmap 0.1's codec) and a quarter
+smaller (27.7 against 37.5 bytes a point; ``benchmarks/bench_core.py --only scale``). A
+store keeps the codec its metadata declares: chunks are written through that metadata, so
+a resumed older run goes on writing zstd, and variables added later take the store's codec.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import dask.array as da
 import numpy as np
-import xarray as xr
+
+if TYPE_CHECKING:  # xarray, dask and zarr are imported where used (start-up time)
+    import xarray as xr
 
 __all__ = ["create_store", "write_chunk", "open_store", "add_variables"]
 
 STORE = "sweep.zarr"
 _FILL = {"bool": False, "int8": -1, "int32": -1, "float64": np.nan}
+#: Compressor of new stores: ``zarr.codecs.BloscCodec(**CODEC)`` (see the module docstring).
+CODEC = {"cname": "lz4", "clevel": 5, "shuffle": "shuffle"}
+
+
+def _compressors(like=None):
+    """Zarr compressors for new arrays: those of the store's array `like`, else :data:`CODEC`."""
+    import zarr.codecs as zc
+
+    if like is not None:
+        return like.compressors
+    return (zc.BloscCodec(**CODEC),)
 
 
 def create_store(run_dir: Path, dims, coords: dict[str, np.ndarray], chunks: tuple[int, ...],
                  variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
     """Write the store's metadata and coordinates (no data)."""
+    import dask.array as da
+    import xarray as xr
+
     shape = tuple(len(coords[d]) for d in dims)
     data_vars = {}
     for name, (dtype, unit, doc) in variables.items():
         arr = da.full(shape, _FILL[dtype], dtype=dtype, chunks=chunks)
         data_vars[name] = xr.Variable(dims, arr, attrs={"units": unit, "description": doc})
     ds = xr.Dataset(data_vars, coords={d: coords[d] for d in dims}, attrs=attrs)
-    encoding = {name: {"chunks": chunks} for name in variables}
+    encoding = {name: {"chunks": chunks, "compressors": _compressors()} for name in variables}
     ds.to_zarr(run_dir / STORE, mode="w", compute=False, encoding=encoding, consolidated=False)
 
 
 def write_chunk(run_dir: Path, dims, region: tuple[slice, ...],
                 values: dict[str, np.ndarray]) -> None:
-    """Write one chunk of every variable into its region of the store."""
-    ds = xr.Dataset({k: (dims, v) for k, v in values.items()})
-    ds.to_zarr(run_dir / STORE, region=dict(zip(dims, region, strict=True)),
-               consolidated=False)
+    """Write one chunk of every variable into its region of the store.
+
+    Through zarr, not ``xarray.to_zarr(region=...)``: the same chunk files (the arrays'
+    metadata sets dtype, codec and fill value; xarray adds no encoding to these variables)
+    at a fraction of xarray's per-write cost, which was as large as the analysis itself.
+    """
+    import zarr
+
+    group = zarr.open_group(Path(run_dir) / STORE, mode="r+", zarr_format=3)
+    for name, value in values.items():
+        group[name][region] = value
 
 
 def add_variables(run_dir: Path, dims, shape: tuple[int, ...], chunks: tuple[int, ...],
@@ -48,14 +77,22 @@ def add_variables(run_dir: Path, dims, shape: tuple[int, ...], chunks: tuple[int
     """Create new (empty) variables in an existing store, leaving everything else as it was.
 
     `attrs` must be the store's current root attributes: xarray rewrites the root group's
-    attributes on every metadata write, so they are passed through unchanged.
+    attributes on every metadata write, so they are passed through unchanged. The new
+    variables take the codec of the store's existing ones.
     """
+    import dask.array as da
+    import xarray as xr
+    import zarr
+
+    group = zarr.open_group(Path(run_dir) / STORE, mode="r")
+    like = next((a for n, a in group.arrays() if n not in dims), None)
     tmpl = xr.Dataset(
         {name: (dims, da.full(shape, _FILL[dt], dtype=dt, chunks=chunks),
                 {"units": unit, "description": doc})
          for name, (dt, unit, doc) in variables.items()}, attrs=dict(attrs))
     tmpl.to_zarr(run_dir / STORE, mode="a", compute=False, consolidated=False,
-                 encoding={n: {"chunks": chunks} for n in variables})
+                 encoding={n: {"chunks": chunks, "compressors": _compressors(like)}
+                           for n in variables})
 
 
 def open_store(run_dir: Path) -> xr.Dataset:
@@ -69,4 +106,6 @@ def open_store(run_dir: Path) -> xr.Dataset:
     (its values as coordinates); variables of unfinished chunks hold their fill values
     (NaN, -1 or False).
     """
+    import xarray as xr
+
     return xr.open_zarr(Path(run_dir) / STORE, consolidated=False)

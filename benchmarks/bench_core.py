@@ -13,8 +13,10 @@ kernel is called once before it is timed; best of 3). Baselines:
 
 Issue 13 (``--only scale``): whole-process ``hrcmap --help`` and a 4e6-point analysis
 sweep against ``numpy.linalg.eigvals`` on the same points, ``--workers`` speed-up for
-analysis-only and simulated sweeps, Zarr write throughput by codec and chunk size, and
-the kernels beside the figures the issue quotes (and diffrax, where installed).
+analysis-only and simulated sweeps (against one worker pinned to one CPU, and against one
+free worker; CPU seconds of the process and its workers), Zarr write throughput by codec
+and chunk size, and the kernels beside the figures the issue quotes (and diffrax, where
+installed); each beside the figures measured before (:data:`BEFORE13`).
 """
 
 from __future__ import annotations
@@ -215,6 +217,11 @@ ISSUE13 = {
     "sweep_4e6_s": 4.9, "sweep_over_eigvals": 2.4,  # whole process, and its speed-up
 }
 
+#: Measured on this machine just before the local executor became one-core worker
+#: processes (threads of one process, zstd-0 codec, xarray region writes; main at 77b7238).
+BEFORE13 = {"analysis_speedup": 1.08, "sim_speedup": 1.04, "cores_busy": 1.15,
+            "analysis_points_per_s": 6.98e5, "sweep_1e6_s": 3.82, "eigvals_1e6_s": 2.47}
+
 _GRID = """
 [model]
 K_Hp = 10.0
@@ -235,16 +242,25 @@ num = {b}
 """
 
 
-def _hrcmap(*args, env=None):
-    """Wall time of a whole `hrcmap` process (interpreter start and imports included)."""
+def _hrcmap(*args, env=None, cpu=None, with_cpu=False):
+    """Wall time of a whole `hrcmap` process (interpreter start and imports included);
+    with `with_cpu`, also the CPU seconds of it and its worker processes. `cpu`: run it on
+    that one CPU only (a one-core machine)."""
+    # taskset, not a preexec_fn: this process runs JAX's threads, a fork must exec at once.
+    pin = ["taskset", "-c", str(cpu)] if cpu is not None else []
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "hrcmap.cli", *map(str, args)], check=True,
+    subprocess.run([*pin, sys.executable, "-m", "hrcmap.cli", *map(str, args)], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    used = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return (wall, used) if with_cpu else wall
 
 
-def _sweep(tmp, name, toml, *extra):
-    """(whole-process wall, the executor's own wall from the manifest) of one sweep."""
+def _sweep(tmp, name, toml, *extra, cpu=None):
+    """(whole-process wall, the executor's own wall from the manifest, CPU seconds of the
+    process and its workers) of one sweep; `cpu`: pinned to that one CPU."""
     cfg = os.path.join(tmp, name + ".toml")
     with open(cfg, "w") as fh:
         fh.write(toml)
@@ -252,11 +268,12 @@ def _sweep(tmp, name, toml, *extra):
     # A cache of the benchmark's own: the first call pays the compilation, later ones
     # read it back as a user's second run does.
     env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache")}
-    wall = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra, env=env)
+    wall, used = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra, env=env, cpu=cpu,
+                         with_cpu=True)
     with open(os.path.join(out, "manifest.json")) as fh:
         inner = json.load(fh)["last_session"]["wall_time_s"]
     subprocess.run(["rm", "-rf", out], check=True)
-    return wall, inner
+    return wall, inner, used
 
 
 def _cores_used(toml, workers, chunk_points=None, reps=2):
@@ -316,7 +333,7 @@ def _zarr_writes(n=1 << 20):
         raw = np.sort(rng.uniform(-5, 5, n))
         values[name] = (raw > 0 if dt == "bool" else raw.astype(dt) if dt != "float64"
                         else raw)
-    codecs = {"zstd-0 (default)": [zc.ZstdCodec(level=0)], "none": None,
+    codecs = {"zstd-0 (hrcmap 0.1)": [zc.ZstdCodec(level=0)], "none": None,
               "blosc-lz4-shuffle": [zc.BloscCodec(cname="lz4", clevel=5, shuffle="shuffle")],
               "zstd-3": [zc.ZstdCodec(level=3)]}
     rows = {}
@@ -340,21 +357,29 @@ def _zarr_writes(n=1 << 20):
                            for d, _, fs in os.walk(store) for f in fs)
             rows[f"{label}, {chunk} points/chunk"] = {"points_per_s": n / wall,
                                                        "bytes_per_point": size / n}
-    # The same default-codec writes through zarr directly (no xarray Dataset per chunk).
+    # Through zarr directly (no xarray Dataset per chunk), as hrcmap writes since issue 13:
+    # zarr's default codec (zstd level 0, hrcmap 0.1's) and hrcmap's CODEC (blosc lz4).
     import zarr
 
+    from hrcmap.sweeps._zarr import _compressors
+
     chunk = 1 << 18
-    with tempfile.TemporaryDirectory() as tmp:
-        store = os.path.join(tmp, "s.zarr")
-        group = zarr.open_group(store, mode="w")
-        arrays = {k: group.create_array(k, shape=(n,), chunks=(chunk,), dtype=v.dtype)
-                  for k, v in values.items()}
-        t0 = time.perf_counter()
-        for lo in range(0, n, chunk):
-            for k, v in values.items():
-                arrays[k][lo:lo + chunk] = v[lo:lo + chunk]
-        rows[f"zstd-0 (default) through zarr directly, {chunk} points/chunk"] = {
-            "points_per_s": n / (time.perf_counter() - t0), "bytes_per_point": float("nan")}
+    for label, comp in (("zstd-0", [zc.ZstdCodec(level=0)]), ("blosc-lz4-shuffle (default)",
+                                                               list(_compressors()))):
+        with tempfile.TemporaryDirectory() as tmp:
+            store = os.path.join(tmp, "s.zarr")
+            group = zarr.open_group(store, mode="w")
+            arrays = {k: group.create_array(k, shape=(n,), chunks=(chunk,), dtype=v.dtype,
+                                            compressors=comp) for k, v in values.items()}
+            t0 = time.perf_counter()
+            for lo in range(0, n, chunk):
+                for k, v in values.items():
+                    arrays[k][lo:lo + chunk] = v[lo:lo + chunk]
+            wall = time.perf_counter() - t0
+            size = sum(os.path.getsize(os.path.join(d, f))
+                       for d, _, fs in os.walk(store) for f in fs)
+        rows[f"{label} through zarr directly (hrcmap's path), {chunk} points/chunk"] = {
+            "points_per_s": n / wall, "bytes_per_point": size / n}
     return rows
 
 
@@ -398,26 +423,34 @@ def bench_scale(quick: bool, kernels: dict | None):
         toml = _GRID.format(a=side, b=side, sim="")
         res["analysis_points"] = side * side
         res["analysis_cold_s"] = _sweep(tmp, "an", toml)[0]  # empty compilation cache
-        # Alternate 1 and N workers so that a change in the machine's load hits both.
-        w1, wn = [], []
+        one = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+        # Alternate the runs so that a change in the machine's load hits all of them.
+        # "1 on 1 core": one worker pinned to one CPU, what a second core is measured
+        # against; "1": one worker free to use every core (XLA parallelises one kernel).
+        runs = {"w1_core": [], "w1": [], "wN": []}
         for _ in range(2):
-            w1.append(_sweep(tmp, "an", toml, "--workers", 1))
-            wn.append(_sweep(tmp, "an", toml))
-        res["analysis_whole_s"] = min(r[0] for r in wn)
-        res["analysis_inner_s"] = min(r[1] for r in wn)
-        res["analysis_w1_whole_s"] = min(r[0] for r in w1)
-        res["analysis_w1_inner_s"] = min(r[1] for r in w1)
+            runs["w1_core"].append(_sweep(tmp, "an", toml, "--workers", 1, cpu=one))
+            runs["w1"].append(_sweep(tmp, "an", toml, "--workers", 1))
+            runs["wN"].append(_sweep(tmp, "an", toml))
+        for key, rs in runs.items():
+            best = min(rs)
+            res[f"analysis_{key}"] = {"whole_s": best[0], "inner_s": min(r[1] for r in rs),
+                                      "cpu_s": best[2]}
         sim = "[simulate]\nduration = 2.0\ndt = 0.001\n"
         a, b = (128, 64) if quick else (256, 128)
         stoml = _GRID.format(a=a, b=b, sim=sim)
         res["sim_points"] = a * b
         ck = str(a * b // 8)  # 8 chunks
         _sweep(tmp, "sim", stoml, "--chunk-points", ck)  # compile into the cache
-        s1, sn = [], []
+        runs = {"w1_core": [], "w1": [], "wN": []}
         for _ in range(2):
-            s1.append(_sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", ck)[1])
-            sn.append(_sweep(tmp, "sim", stoml, "--chunk-points", ck)[1])
-        res["sim_w1_s"], res["sim_wN_s"] = min(s1), min(sn)
+            runs["w1_core"].append(_sweep(tmp, "sim", stoml, "--workers", 1,
+                                          "--chunk-points", ck, cpu=one))
+            runs["w1"].append(_sweep(tmp, "sim", stoml, "--workers", 1, "--chunk-points", ck))
+            runs["wN"].append(_sweep(tmp, "sim", stoml, "--chunk-points", ck))
+        for key, rs in runs.items():
+            best = min(rs, key=lambda r: r[1])
+            res[f"sim_{key}"] = {"whole_s": best[0], "inner_s": best[1], "cpu_s": best[2]}
         small = _GRID.format(a=side // 2, b=side // 2, sim="")
         res["cores_used"] = {
             "analysis_1": _cores_used(small, 1), f"analysis_{cores}": _cores_used(small, cores),
@@ -436,22 +469,39 @@ def print_scale(r):
     print("scale: %d cores, load average %.1f before, %.1f after (1 min)"
           % (r["cores"], r["load_before"][0], r["load_after"][0]))
     print("start-up: `hrcmap --help` %.2f s (whole process)" % r["help_s"])
+    b = BEFORE13
     n = r["analysis_points"]
+    an, an1, anc = r["analysis_wN"], r["analysis_w1"], r["analysis_w1_core"]
     print("analysis sweep, %.3g points, whole process: %.2f s (%.2f s with an empty "
-          "compilation cache; issue: %.1f s for 4e6), numpy eigvals on the same points "
-          "(in process, no imports) %.2f s: %.1fx faster (issue: %.1fx, target 5x)"
-          % (n, r["analysis_whole_s"], r["analysis_cold_s"], q["sweep_4e6_s"], r["eigvals_s"],
-             r["eigvals_s"] / r["analysis_whole_s"], q["sweep_over_eigvals"]))
-    print("analysis sweep incl. Zarr writes (executor only): %.3g points/s on %d workers, "
-          "%.3g on 1 (target 1e7): speed-up %.2fx"
-          % (n / r["analysis_inner_s"], r["cores"], n / r["analysis_w1_inner_s"],
-             r["analysis_w1_inner_s"] / r["analysis_inner_s"]))
-    print("simulated sweep (%d points, 2000 steps): %.2f s on 1 worker, %.2f s on %d: "
-          "speed-up %.2fx (target 1.8x on 2 cores)"
-          % (r["sim_points"], r["sim_w1_s"], r["sim_wN_s"], r["cores"],
-             r["sim_w1_s"] / r["sim_wN_s"]))
+          "compilation cache; issue: %.1f s for 4e6, before: %.2f s for 1e6), numpy eigvals on "
+          "the same points (in process, no imports) %.2f s: %.1fx faster (issue: %.1fx, "
+          "before: %.1fx, target 5x)"
+          % (n, an["whole_s"], r["analysis_cold_s"], q["sweep_4e6_s"], b["sweep_1e6_s"],
+             r["eigvals_s"], r["eigvals_s"] / an["whole_s"], q["sweep_over_eigvals"],
+             b["eigvals_1e6_s"] / b["sweep_1e6_s"]))
+    print("analysis sweep incl. Zarr writes (executor only): %.3g points/s on %d workers "
+          "(before: %.3g; target 1e7), %.3g on 1 worker, %.3g on 1 worker on 1 core: "
+          "speed-up %.2fx against 1 worker on 1 core (target 1.8x on 2 cores), %.2fx against "
+          "1 worker (before: %.2fx)"
+          % (n / an["inner_s"], r["cores"], b["analysis_points_per_s"], n / an1["inner_s"],
+             n / anc["inner_s"], anc["inner_s"] / an["inner_s"], an1["inner_s"] / an["inner_s"],
+             b["analysis_speedup"]))
+    sn, s1, sc = r["sim_wN"], r["sim_w1"], r["sim_w1_core"]
+    print("simulated sweep (%d points, 2000 steps, executor only): %.2f s on %d workers, "
+          "%.2f s on 1, %.2f s on 1 on 1 core: speed-up %.2fx against 1 on 1 core (target "
+          "1.8x), %.2fx against 1 (before: %.2fx)"
+          % (r["sim_points"], sn["inner_s"], r["cores"], s1["inner_s"], sc["inner_s"],
+             sc["inner_s"] / sn["inner_s"], s1["inner_s"] / sn["inner_s"], b["sim_speedup"]))
+    for label, x in (("analysis", an), ("analysis, 1 worker", an1),
+                     ("analysis, 1 worker on 1 core", anc), ("simulated", sn),
+                     ("simulated, 1 worker", s1), ("simulated, 1 worker on 1 core", sc)):
+        print("  whole process, %s: %.2f s, %.2f CPU s (it and its workers): %.2f cores kept "
+              "busy (before: %.2f with %d workers)"
+              % (label, x["whole_s"], x["cpu_s"], x["cpu_s"] / x["whole_s"], b["cores_busy"],
+                 r["cores"]))
     for label, (wall, cpu) in r["cores_used"].items():
-        print("  in process, %s workers: %.2f s, %.2f CPU s: %.2f cores kept busy"
+        print("  in process (threads: JAX runs here), %s workers: %.2f s, %.2f CPU s: %.2f "
+              "cores kept busy"
               % (label.replace("_", ", "), wall, cpu, cpu / wall))
     for label, z in r["zarr_writes"].items():
         print("  zarr writes, %s: %.3g points/s, %.1f bytes/point"

@@ -620,6 +620,12 @@ def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
     exactly one process, its marker after its files, so the store is the one a single
     worker writes. A worker that dies (killed, out of memory) stops the run with a
     :class:`RunError`; ``--resume`` recomputes what it left unfinished.
+
+    Why processes (measured on the 2-core machine): threads of one process kept ~1.15
+    cores busy with 2 workers, because XLA already spreads one kernel over both cores and
+    the chunks' host work (xarray/Zarr writes, NumPy) holds the GIL; with one-core
+    processes the chunks' CPU splits evenly between the workers (4e6-point analysis sweep:
+    1.74 + 1.73 CPU s against 2.81 on one worker).
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

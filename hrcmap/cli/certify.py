@@ -19,6 +19,7 @@ from pathlib import Path
 import click
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
@@ -101,7 +102,7 @@ def _summary(rec: dict) -> str:
 
 
 @click.command("certify")
-@click.argument("source", required=False, type=click.Path(path_type=Path))
+@click.argument("source", required=False, type=RunPath())
 @click.option("--out", "out", type=click.Path(path_type=Path), default=None,
               help="Directory for certificates.json (required with CONFIG or --example).")
 @click.option("--example", "example", default=None, metavar="NAME",
@@ -124,7 +125,9 @@ def command(source, out, example, periods, law, quiet):
         raise InputError("--example", "give either CONFIG/RUN_DIR or --example, not both")
     if example is None and source is None:
         raise InputError("SOURCE", "give CONFIG.toml, RUN_DIR or --example NAME")
-    if source is not None and source.is_dir():
+    from ..sweeps._location import is_url, location
+
+    if source is not None and (is_url(source) or location(source).is_dir()):
         if out is not None:
             raise InputError("--out", "RUN_DIR is updated in place; --out is not used")
         _certify_run_dir(source, _parse_periods(periods), law, quiet)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
+
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
 
 @click.command("check")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=RunPath())
 def command(run_dir):
     """Verify RUN_DIR without changing it: every finished chunk's files against the
     checksums in its marker, the store's metadata, the manifest and the coordinates.

@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 
 from .._errors import InputError, suggest
+from ._runpath import RunPath
 
 __all__ = ["command", "export_table", "run_table"]
 
@@ -92,7 +93,7 @@ def export_table(run_dir, out, fmt: str = "csv", variables=None) -> tuple[Path, 
 
 
 @click.command("export")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=RunPath())
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="csv",
               show_default=True, help="file format (parquet needs pyarrow)")
 @click.option("--vars", "variables", multiple=True, metavar="NAME[,NAME...]",

@@ -7,12 +7,13 @@ from pathlib import Path
 import click
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
 
 @click.command("plot")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=RunPath())
 @click.argument("variable")
 @click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="image file to write (.png, .pdf, .svg)")
@@ -21,12 +22,12 @@ def command(run_dir, variable, out):
     boundary and the mode regions overlaid."""
     from ..reports import plot_map
     from ..sweeps import Run
-    from ..sweeps._runs import check_out_path, run_lock
+    from ..sweeps._runs import check_out_path, location, run_lock
 
     check_out_path(out.parent, field="--out")
     if out.is_dir():
         raise InputError("--out", f"{out} is a folder; give an image file name")
-    if not run_dir.is_dir():
+    if not location(run_dir).is_dir():
         raise InputError("RUN_DIR", f"{run_dir} is not a folder holding an hrcmap run")
     with run_lock(run_dir, exclusive=False, create=False):
         ds = Run.open(run_dir).dataset()

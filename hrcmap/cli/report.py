@@ -6,11 +6,13 @@ from pathlib import Path
 
 import click
 
+from ._runpath import RunPath
+
 __all__ = ["command"]
 
 
 @click.command("report")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=RunPath())
 @click.option("--format", "formats", default="html,pdf", show_default=True,
               help="comma-separated output formats: html, pdf")
 @click.option("--validation", type=click.Path(path_type=Path), default=None,

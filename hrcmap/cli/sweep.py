@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
@@ -15,8 +16,9 @@ __all__ = ["command"]
 @click.command("sweep")
 @click.argument("config", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--example", help="a built-in config instead of CONFIG (zhao2023-fig4, ...)")
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="run directory (new or empty; with --resume, the run to continue)")
+@click.option("--out", required=True, type=RunPath(file_okay=False),
+              help="run directory (new or empty; with --resume, the run to continue): a "
+                   "folder or a URL such as s3://BUCKET/RUN (pip install 'hrcmap[s3]')")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
               help="override a config value, e.g. K_Hd=40 or sweep.K_Rp.num=11")
 @click.option("--resume", is_flag=True, help="finish an interrupted run (same config)")
@@ -49,6 +51,7 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
     """
     from ..sweeps import example_text, load_config, parse_config, run_sweep
     from ..sweeps._config import apply_set
+    from ..sweeps._location import location
 
     if (config is None) == (example is None):
         raise InputError("CONFIG", "give a CONFIG.toml file or --example NAME (not both)")
@@ -60,5 +63,5 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
                    scheduler=scheduler, progress=not quiet, max_chunks=max_chunks,
                    allow_large=allow_large, workers=workers,
                    tls={"ca": tls_ca, "cert": tls_cert, "key": tls_key})
-    click.echo(f"wrote {Path(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
+    click.echo(f"wrote {location(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
                f"({', '.join(cfg.dims)}), {len(ds.data_vars)} variables")

@@ -25,17 +25,17 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import click
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
 
 @click.command("validate")
-@click.argument("run_dir", required=False, type=click.Path(file_okay=False))
+@click.argument("run_dir", required=False, type=RunPath(file_okay=False))
 @click.option("--points", default="auto", show_default=True,
               help="'auto' or 'NAME=V,NAME=V;NAME=V,...' (every swept parameter, in range).")
 @click.option("--controller", type=click.Choice(["osc", "velocity"]), default="osc",
@@ -95,12 +95,12 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
         return
     if run_dir is None:
         raise InputError("RUN_DIR", "give a sweep run directory (or --example ur5-assembly)")
-    from ..sweeps._runs import run_lock
+    from ..sweeps._runs import location, run_lock
     from ..validation._validate import validate_run
 
-    if not Path(run_dir).is_dir():
+    if not location(run_dir).is_dir():
         raise InputError("RUN_DIR", f"{run_dir} is not a folder holding an hrcmap run")
-    with run_lock(Path(run_dir), exclusive=False, create=False):  # no writer meanwhile
+    with run_lock(run_dir, exclusive=False, create=False):  # no writer meanwhile
         recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
                             mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
                             render=not no_render, progress=lambda s: click.echo(s, err=True),

@@ -432,13 +432,22 @@ def _read_json(paths) -> Any:
     return None
 
 
+def _dir(run_dir):
+    """A run folder as a :class:`~pathlib.Path`, or a remote location for a URL
+    (``s3://...``, :mod:`hrcmap.sweeps._location`)."""
+    from ..sweeps._location import location
+
+    loc = location(run_dir)
+    return loc.path if loc.is_local else loc
+
+
 def load_certificates(run_dir: str | Path) -> list[dict] | None:
     """The records of ``certificates.json``, or None when there is none.
 
     **Arguments:** `run_dir`: looked in as ``run_dir/certificates.json`` and
     ``run_dir/certificates/certificates.json``. **Returns:** a list of dicts.
     """
-    run_dir = Path(run_dir)
+    run_dir = _dir(run_dir)
     recs = _read_json([run_dir / "certificates.json",
                        run_dir / "certificates" / "certificates.json"])
     if recs is None:
@@ -454,7 +463,7 @@ def load_validation(run_dir: str | Path) -> list[dict] | None:
     **Arguments:** `run_dir`: looked in as ``run_dir/validation.json`` and
     ``run_dir/validation/validation.json``. **Returns:** a list of dicts.
     """
-    run_dir = Path(run_dir)
+    run_dir = _dir(run_dir)
     recs = _read_json([run_dir / "validation.json", run_dir / "validation" / "validation.json"])
     if recs is None:
         return None
@@ -472,6 +481,8 @@ def _validation_dir(run_dir: Path, validation) -> Path | None:
             raise InputError("--validation", f"{v} has no validation.json (the output "
                                              "folder of hrcmap validate)")
         return v
+    if not isinstance(run_dir, Path):  # a run on object storage: validate writes locally
+        return None
     for v in (run_dir, run_dir / "validation"):
         if (v / "validation.json").is_file():
             return v
@@ -749,7 +760,7 @@ def run_document(run_dir: str | Path, validation: str | Path | None = None) -> D
     from ..analysis import critical_theta
     from ..sweeps import Run
 
-    run_dir = Path(run_dir)
+    run_dir = _dir(run_dir)
     run = Run.open(run_dir)
     manifest, model, kind = run.manifest, run.cfg.model, run.kind
     ds = run.dataset().load()
@@ -918,6 +929,17 @@ def _kind_sections(ds, kind: str) -> list[Section]:
              "shows its stored variables as computed.")], figs, [table])]
 
 
+def _write_remote(doc, loc, formats) -> dict:
+    """Write `doc` into a local temporary folder, then each file to `loc` in one PUT."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="hrcmap-report-") as tmp:
+        paths = write_document(doc, tmp, formats)
+        for p in paths.values():
+            (loc / p.name).upload(p)
+        return {fmt: loc / p.name for fmt, p in paths.items()}
+
+
 def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS,
                  validation: str | Path | None = None) -> dict[str, Path]:
     """``hrcmap report``: write RUN_DIR/report.html and/or RUN_DIR/report.pdf.
@@ -934,10 +956,12 @@ def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS,
 
     formats = check_formats(formats)
     require_complete(run_dir)  # before the lock file is touched
-    _validation_dir(Path(run_dir), validation)  # checked before anything is written
-    with run_lock(Path(run_dir)):  # the report is written into the run: one writer
+    _validation_dir(_dir(run_dir), validation)  # checked before anything is written
+    with run_lock(run_dir):  # the report is written into the run: one writer
         doc = run_document(run_dir, validation)
         try:
+            if not isinstance(_dir(run_dir), Path):  # object storage: render, then upload
+                return _write_remote(doc, _dir(run_dir), formats)
             return write_document(doc, run_dir, formats)
         except OSError as exc:
             raise InputError("RUN_DIR", f"cannot write the report into {run_dir}: "

@@ -6,7 +6,6 @@ each chunk is written to its own region, as in the sweep itself.
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np
 import xarray as xr
 
 from .._errors import InputError
+from ._location import Location, location
 from ._runs import (
     MARKERS,
     STORE,
@@ -23,7 +23,7 @@ from ._runs import (
     write_manifest,
     write_marker,
 )
-from ._zarr import add_variables, open_store
+from ._zarr import add_variables, open_store, write_chunk
 
 __all__ = ["augment_run", "certify_run"]
 
@@ -54,7 +54,7 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
     """
     from tqdm.auto import tqdm
 
-    run_dir = Path(run_dir)
+    run_dir = location(run_dir)
     run = Run.open(run_dir, verify=False)  # refuse what is not a run before the lock file
     run.cfg.model.require(capability, "RUN_DIR")
     clash = [v for v in variables if v in run.cfg.model.variables(run.cfg)]
@@ -67,15 +67,13 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
         manifest["augmented"] = [v for v in manifest.get("augmented", []) if v not in variables]
         write_manifest(run_dir, manifest)
         for name in variables:  # a previous, possibly partial, pass
-            shutil.rmtree(run_dir / STORE / name, ignore_errors=True)
+            (run_dir / STORE / name).rmtree()
         add_variables(run_dir, run.cfg.dims, run.cfg.shape, run.chunks, variables, run.attrs)
         for cid in tqdm(range(run.n_chunks), unit="chunk", disable=not progress, desc=desc):
             region, block, swept = run.chunk_inputs(cid)
             out = compute(run.point_values(swept), run)
-            part = xr.Dataset({k: (run.cfg.dims, np.asarray(out[k]).reshape(block))
-                               for k in variables})
-            part.to_zarr(run_dir / STORE, region=dict(zip(run.cfg.dims, region, strict=True)),
-                         consolidated=False)
+            write_chunk(run_dir, run.cfg.dims, region,
+                        {k: np.asarray(out[k]).reshape(block) for k in variables})
             marker = run_dir / MARKERS / f"{cid}.done"
             record = _marker_record(marker)
             record.update(chunk_record(run_dir, variables, cid, run.grid))
@@ -86,7 +84,7 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
     return open_store(run_dir)
 
 
-def _marker_record(path: Path) -> dict:
+def _marker_record(path: Location) -> dict:
     import json
 
     return dict(json.loads(path.read_text())["variables"])

@@ -430,7 +430,8 @@ def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -
     **Arguments:**
 
     - `cfg`: the validated config.
-    - `out_dir`: the run directory (it need not exist yet).
+    - `out_dir`: the run directory (it need not exist yet); None for object storage (no
+      free space to compare with).
     - `allow_large`: the ``--allow-large`` flag: lift the :data:`STORE_LIMIT_BYTES` limit.
 
     **Returns:** the estimate in bytes (:func:`estimate_store_bytes`). **Raises:**
@@ -439,11 +440,11 @@ def check_store_size(cfg: SweepConfig, out_dir: str | Path, allow_large: bool) -
     est = estimate_store_bytes(cfg)
     what = (f"{' x '.join(map(str, cfg.shape))} = {math.prod(cfg.shape)} points need about "
             f"{_human(est)} (uncompressed estimate)")
-    parent = Path(out_dir).absolute()
-    while not parent.exists() and parent != parent.parent:
+    parent = Path(out_dir).absolute() if out_dir is not None else None
+    while parent is not None and not parent.exists() and parent != parent.parent:
         parent = parent.parent
     try:
-        free = shutil.disk_usage(parent).free
+        free = shutil.disk_usage(parent).free if parent is not None else None
     except OSError:  # cannot tell (e.g. no permission): the limit below still applies
         free = None
     if free is not None and est > free and not allow_large:

@@ -22,6 +22,7 @@ import numpy as np
 
 from .._errors import InputError
 from ._config import SweepConfig, check_store_size, parse_config
+from ._location import location
 from ._runs import (
     MANIFEST,
     MARKERS,
@@ -157,7 +158,8 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
     **Arguments:**
 
     - `run_dir`: the run directory, whose store was created by :func:`run_sweep` (shared
-      by every worker).
+      by every worker: a shared filesystem's path, or an fsspec URL such as
+      ``s3://bucket/run`` that the worker opens with its own credentials).
     - `raw_config`: the raw config document (:attr:`SweepConfig.raw`, overrides applied);
       validated (once per process) so that a task is self-contained.
     - `chunks`: the chunk shape of the run (:attr:`ChunkPlan.chunks`), one entry per
@@ -167,7 +169,7 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
 
     **Returns:** the number of grid points written (the chunk's unpadded size).
     """
-    run_dir = Path(run_dir)
+    run_dir = location(run_dir)
     cfg = _parsed(raw_config)
     plan = ChunkPlan(cfg.shape, tuple(chunks))
     region, block, swept = _chunk_inputs(cfg, plan, chunk_id)
@@ -317,7 +319,8 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     **Arguments:**
 
     - `cfg`: a validated :class:`SweepConfig`.
-    - `out`: the run directory (created; must be new or empty unless `resume`).
+    - `out`: the run directory (created; must be new or empty unless `resume`): a path or
+      an fsspec URL (``s3://bucket/run``, ``gs://...``, ``file://...``; :mod:`._location`).
     - `resume`: continue a run started with the same config; only missing chunks run.
     - `chunk_points`: points per chunk (memory is set by this, not by the grid size);
       default depends on the kind. A resumed run keeps the chunking it started with.
@@ -354,10 +357,10 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
             raise InputError("--workers", f"must be a whole number of at least 1, got "
                                           f"{workers!r}")
     security = _security(tls, executor, scheduler)
-    out = Path(out)
+    out = location(out, "--out")
     fresh = check_out_dir(out, resume, cfg)
-    if fresh:
-        check_store_size(cfg, out, allow_large)
+    if fresh:  # object storage: no free space to compare with, the size limit still applies
+        check_store_size(cfg, out.path if out.is_local else None, allow_large)
     client, cluster = _connect(executor, scheduler, security)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,8 @@ Layout of ``RUN_DIR``::
     manifest.json        config hash, kind, dims, shape, chunk shape, progress, versions
     sweep.zarr/          the dataset (:mod:`._zarr`), one Zarr chunk per chunk of work
     chunks/<id>.done     the chunk's marker: size and sha256 of every variable's chunk file
-    .hrcmap.lock         an OS lock (``flock``) held by every command that writes the run
+    .hrcmap.lock         an OS lock (``flock``) held by every command that writes the run;
+                         on object storage an exclusive-create lock object (see below)
 
 Why each piece exists:
 
@@ -21,6 +22,15 @@ Why each piece exists:
   manifest write, a lock file) counts as empty.
 - Every reader asks :meth:`Run.open` for the dataset, the parsed config and the point
   values; nothing else re-derives the format.
+- ``RUN_DIR`` may be an fsspec URL (``s3://bucket/run``; :mod:`._location`): every file
+  operation here goes through a :class:`~._location.Location`. A local folder (a path or
+  ``file://``) keeps the ``flock`` lock. On object storage there is no ``flock``: a writer
+  creates ``.hrcmap.lock`` with a conditional PUT (``If-None-Match: *``) holding host, PID,
+  token and a heartbeat that a thread refreshes (``If-Match`` its last ETag) every
+  :data:`HEARTBEAT_S`; a lock whose holder is gone (same host and PID not alive, or
+  heartbeat older than :data:`LOCK_TTL_S`) is taken over with a warning, again by a
+  conditional PUT, so exactly one of two racing writers wins. Readers on object storage
+  take no lock; they rely on the manifest's ``complete`` flag and the checksums.
 """
 
 from __future__ import annotations
@@ -33,21 +43,25 @@ import hashlib
 import json
 import math
 import os
-import shutil
+import socket
+import sys
+import threading
+import time
 import tomllib
+import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._errors import InputError, RunError
-from .._io import write_text_atomic
+from ._location import Location, location
 from ._zarr import STORE, open_store
 
 __all__ = ["Run", "open_run", "run_lock", "check_out_path", "counts_as_empty", "read_manifest",
            "write_manifest", "chunk_record", "write_marker", "done_chunks", "verify_chunks",
            "MANIFEST", "STORE", "MARKERS", "LOCK", "RunError", "check_run", "read_root_attrs",
-           "remove_store"]
+           "remove_store", "location", "Location", "LOCK_TTL_S", "HEARTBEAT_S"]
 
 MANIFEST = "manifest.json"
 MARKERS = "chunks"
@@ -59,15 +73,27 @@ _OWN_TEMP = {LOCK, f".{MANIFEST}.tmp"}
 # --------------------------------------------------------------------------- paths, lock
 
 
-def check_out_path(out: Path, field: str = "--out") -> None:
-    """Refuse an output path that cannot be a folder: beneath a regular file, or a link.
+def check_out_path(out, field: str = "--out") -> None:
+    """Refuse an output path that cannot be a folder: beneath a regular file, or a link
+    (local); an object at the very key, or a missing bucket (object storage).
 
     **Arguments:**
 
-    - `out`: the folder an output goes to (need not exist).
+    - `out`: the folder an output goes to (need not exist): a path, URL or
+      :class:`~._location.Location`.
     - `field`: the option named in the error.
     """
-    out = Path(out)
+    loc = location(out, field)
+    if not loc.is_local:
+        if loc.is_file():
+            raise InputError(field, f"{loc} exists and is an object, not a folder")
+        bucket = loc.root.split("/", 1)[0]
+        if loc.protocol in ("s3", "s3a", "gs", "gcs") and not loc._remote(loc.fs.exists,
+                                                                          bucket):
+            raise InputError(field, f"bucket {bucket} does not exist or cannot be reached; "
+                                    "create it first (hrcmap creates no buckets)")
+        return
+    out = loc.path
     if out.is_symlink():
         raise InputError(field, f"{out} is a symbolic link; give a real folder")
     if out.exists() and not out.is_dir():
@@ -77,12 +103,12 @@ def check_out_path(out: Path, field: str = "--out") -> None:
             raise InputError(field, f"{out} lies beneath {parent}, which is a file, not a folder")
 
 
-def counts_as_empty(out: Path) -> bool:
+def counts_as_empty(out) -> bool:
     """True if `out` is missing or holds only hrcmap's own temporary files."""
-    out = Path(out)
-    if not out.exists():
+    loc = location(out)
+    if not loc.exists():
         return True
-    return all(_own_temp(p.name) for p in out.iterdir())
+    return all(_own_temp(n) for n in loc.names())
 
 
 def _own_temp(name: str) -> bool:
@@ -90,20 +116,38 @@ def _own_temp(name: str) -> bool:
     return name in _OWN_TEMP or (name.startswith(f".{Path(MANIFEST).stem}.") and ".tmp" in name)
 
 
+#: Object storage: a lock whose heartbeat is older than this (s) belongs to a writer that
+#: is gone (killed, machine lost) and is taken over. Clocks must agree to well within it.
+LOCK_TTL_S = 120.0
+#: Object storage: how often (s) the writer's thread refreshes the lock's heartbeat.
+HEARTBEAT_S = 15.0
+
+
 @contextlib.contextmanager
-def run_lock(run_dir: Path, exclusive: bool = True, create: bool = True):
-    """Hold the run directory's OS lock for the duration of the block.
+def run_lock(run_dir, exclusive: bool = True, create: bool = True):
+    """Hold the run directory's lock for the duration of the block.
 
     **Arguments:**
 
-    - `run_dir`: the run directory (must exist when `create`).
+    - `run_dir`: the run directory (must exist when `create`), a path or URL.
     - `exclusive`: a writer's lock (one holder) or a reader's shared lock.
     - `create`: create the lock file if missing (writers); a reader without a lock file
       takes no lock (no writer can be active: writers always create it).
 
-    Raises :class:`InputError` (field ``RUN_DIR``) naming the holder when the lock is taken.
+    A local folder gets an OS lock (``flock``); object storage a lock object
+    (:func:`_object_lock`, writers only: readers there take no lock). Raises
+    :class:`InputError` (field ``RUN_DIR``) naming the holder when the lock is taken.
     """
-    path = Path(run_dir) / LOCK
+    loc = location(run_dir)
+    if not loc.is_local:
+        if exclusive:
+            with _object_lock(loc):
+                yield
+        else:
+            yield
+        return
+    run_dir = loc.path
+    path = run_dir / LOCK
     if not path.exists() and not create:
         yield
         return
@@ -138,17 +182,124 @@ def _holder(fd: int, run_dir: Path) -> str:
                 "it to finish or stop it")
 
 
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError, TypeError, OverflowError):
+        return True  # someone else's process, or a PID we cannot judge: assume alive
+    return True
+
+
+def _lock_state(loc: Location):
+    """(holder document or None if unreadable, its ETag) of the lock object."""
+    try:
+        info = loc._remote(loc.fs.info, loc.root)
+        doc = json.loads(loc.read_bytes())
+        return (doc if isinstance(doc, dict) else None), info.get("ETag")
+    except FileNotFoundError:
+        return None, None
+    except (ValueError, UnicodeDecodeError):
+        return None, info.get("ETag")
+
+
+def _put(loc: Location, doc: dict, **cond):
+    """One conditional PUT of the lock document; its new ETag (None if not reported)."""
+    out = loc._remote(loc.fs.pipe_file, loc.root, json.dumps(doc).encode(), **cond)
+    return out.get("ETag") if isinstance(out, dict) else None
+
+
+def _stale_reason(doc: dict | None, now: float) -> str | None:
+    """Why the lock's holder is gone, or None if it may still be writing."""
+    if doc is None:
+        return "an unreadable lock object"
+    age = now - float(doc.get("heartbeat", 0) or 0)
+    if doc.get("host") == socket.gethostname() and not _pid_alive(doc.get("pid")):
+        return f"PID {doc.get('pid')} on this host ({doc.get('host')}) is not running"
+    if age > LOCK_TTL_S:
+        return f"its heartbeat is {age:.0f} s old (more than {LOCK_TTL_S:.0f} s)"
+    return None
+
+
+@contextlib.contextmanager
+def _object_lock(loc: Location):
+    """The writer's lock on object storage: ``RUN_DIR/.hrcmap.lock`` created exclusively.
+
+    The document holds host, PID, a random token, start time and a heartbeat (Unix
+    seconds) that a daemon thread rewrites every :data:`HEARTBEAT_S`, each write
+    conditional on the ETag of the previous one. A stale lock (:func:`_stale_reason`) is
+    replaced by a PUT conditional on the stale ETag, so two writers cannot both take it
+    over. On filesystems without conditional writes (fsspec's ``mode="create"`` falls back
+    to check-then-write) the exclusion is best effort.
+    """
+    lock = loc / LOCK
+    s3 = loc.protocol in ("s3", "s3a")
+    now = time.time()
+    me = {"host": socket.gethostname(), "pid": os.getpid(), "token": uuid.uuid4().hex,
+          "started": now, "heartbeat": now}
+    try:
+        etag = _put(lock, me, mode="create")
+    except FileExistsError:
+        held, old = _lock_state(lock)
+        why = _stale_reason(held, time.time())
+        if why is None:
+            age = time.time() - float(held.get("heartbeat", 0) or 0)
+            raise InputError("RUN_DIR", f"{loc} is being written by another hrcmap process "
+                                        f"(PID {held.get('pid')} on {held.get('host')}, "
+                                        f"heartbeat {age:.0f} s ago); wait for it to finish "
+                                        "or stop it") from None
+        try:
+            if s3 and old:
+                etag = _put(lock, me, IfMatch=old)
+            else:  # best effort where the store has no conditional overwrite
+                lock.unlink(missing_ok=True)
+                etag = _put(lock, me, mode="create")
+        except (FileExistsError, OSError):
+            raise InputError("RUN_DIR", f"{loc} was taken over by another hrcmap process "
+                                        "just now; wait for it to finish") from None
+        print(f"warning: took over the lock of {loc} ({why})", file=sys.stderr)
+    stop = threading.Event()
+    state = {"etag": etag}
+
+    def beat():
+        while not stop.wait(HEARTBEAT_S):
+            me["heartbeat"] = time.time()
+            try:
+                cond = {"IfMatch": state["etag"]} if s3 and state["etag"] else {}
+                state["etag"] = _put(lock, me, **cond)
+            except Exception as exc:  # lost to a taker, or the store is unreachable
+                print(f"warning: could not refresh the lock of {loc} ({exc}); another "
+                      "writer may take it over", file=sys.stderr)
+                if isinstance(exc, OSError) and exc.errno == errno.EINVAL:
+                    return  # a failed If-Match: the lock is no longer ours
+
+    thread = threading.Thread(target=beat, name="hrcmap-lock-heartbeat", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        held, _ = _lock_state(lock)
+        if held is not None and held.get("token") == me["token"]:
+            with contextlib.suppress(FileNotFoundError, InputError):
+                lock.unlink(missing_ok=True)
+
+
 # --------------------------------------------------------------------------- manifest
 
 
-def read_manifest(run_dir: Path) -> dict:
+def read_manifest(run_dir) -> dict:
     """The run's manifest. Raises :class:`InputError` if missing or unreadable."""
-    path = Path(run_dir) / MANIFEST
-    if not path.is_file():
-        raise InputError("RUN_DIR", f"{run_dir} holds no hrcmap run (no {MANIFEST}); run "
-                                    "`hrcmap sweep` first")
+    path = location(run_dir) / MANIFEST
     try:
-        manifest = json.loads(path.read_text())
+        text = path.read_bytes()
+    except (FileNotFoundError, IsADirectoryError):
+        raise InputError("RUN_DIR", f"{run_dir} holds no hrcmap run (no {MANIFEST}); run "
+                                    "`hrcmap sweep` first") from None
+    try:
+        manifest = json.loads(text.decode())
     except (ValueError, UnicodeDecodeError):
         raise InputError("RUN_DIR", f"{path} is damaged (not JSON); `hrcmap sweep ... "
                                     "--resume` with the run's config rebuilds it") from None
@@ -157,9 +308,9 @@ def read_manifest(run_dir: Path) -> dict:
     return manifest
 
 
-def write_manifest(run_dir: Path, manifest: dict) -> None:
-    """Write the manifest atomically (a temporary file renamed over it)."""
-    write_text_atomic(Path(run_dir) / MANIFEST, json.dumps(manifest, indent=2, allow_nan=False))
+def write_manifest(run_dir, manifest: dict) -> None:
+    """Write the manifest atomically (a temporary file renamed over it; one PUT remotely)."""
+    (location(run_dir) / MANIFEST).write_text(json.dumps(manifest, indent=2, allow_nan=False))
 
 
 # --------------------------------------------------------------------------- markers
@@ -169,32 +320,32 @@ def _chunk_coords(chunk_id: int, grid: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(int(i) for i in np.unravel_index(chunk_id, grid))
 
 
-def _chunk_file(run_dir: Path, name: str, coords: tuple[int, ...]) -> Path:
+def _chunk_file(run_dir, name: str, coords: tuple[int, ...]) -> Location:
     # Zarr v3's default chunk key encoding ("c/i/j", separator "/"), which _zarr creates.
-    return Path(run_dir) / STORE / name / "c" / Path(*map(str, coords))
+    return location(run_dir) / STORE / name / "c" / "/".join(map(str, coords))
 
 
-def _digest(path: Path) -> dict | None:
+def _digest(path: Location) -> dict | None:
     try:
         data = path.read_bytes()
-    except FileNotFoundError:
+    except (FileNotFoundError, IsADirectoryError):
         return None
     return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
-def chunk_record(run_dir: Path, names, chunk_id: int, grid: tuple[int, ...]) -> dict:
+def chunk_record(run_dir, names, chunk_id: int, grid: tuple[int, ...]) -> dict:
     """Size and sha256 of each variable's file for one chunk (``None``: no file, all fill)."""
     coords = _chunk_coords(chunk_id, grid)
     return {n: _digest(_chunk_file(run_dir, n, coords)) for n in names}
 
 
-def write_marker(run_dir: Path, chunk_id: int, record: dict) -> None:
+def write_marker(run_dir, chunk_id: int, record: dict) -> None:
     """Atomically write (or replace) chunk `chunk_id`'s marker with its `record`."""
-    write_text_atomic(Path(run_dir) / MARKERS / f"{chunk_id}.done",
-                      json.dumps({"chunk": chunk_id, "variables": record}, sort_keys=True))
+    (location(run_dir) / MARKERS / f"{chunk_id}.done").write_text(
+        json.dumps({"chunk": chunk_id, "variables": record}, sort_keys=True))
 
 
-def _read_marker(path: Path) -> dict | None:
+def _read_marker(path: Location) -> dict | None:
     try:
         doc = json.loads(path.read_text())
     except (OSError, ValueError, UnicodeDecodeError):
@@ -202,25 +353,23 @@ def _read_marker(path: Path) -> dict | None:
     return doc.get("variables") if isinstance(doc, dict) else None
 
 
-def done_chunks(run_dir: Path, n_chunks: int) -> set[int]:
+def done_chunks(run_dir, n_chunks: int) -> set[int]:
     """Ids of the chunks that have a marker file (not yet verified), in 0 .. n_chunks - 1."""
-    d = Path(run_dir) / MARKERS
-    if not d.is_dir():
-        return set()
     ids = set()
-    for p in d.glob("*.done"):
-        if p.stem.isdigit() and int(p.stem) < n_chunks:
-            ids.add(int(p.stem))
+    for name in (location(run_dir) / MARKERS).names():
+        stem, dot, ext = name.partition(".")
+        if dot and ext == "done" and stem.isdigit() and int(stem) < n_chunks:
+            ids.add(int(stem))
     return ids
 
 
-def verify_chunks(run_dir: Path, names, n_chunks: int, grid: tuple[int, ...],
+def verify_chunks(run_dir, names, n_chunks: int, grid: tuple[int, ...],
                   ids=None) -> dict[int, str]:
     """Re-hash the chunk files of every marked chunk; ``{chunk id: what is wrong}``.
 
     **Arguments:**
 
-    - `run_dir`: the run directory.
+    - `run_dir`: the run directory (path or URL).
     - `names`: the variables every marker must cover.
     - `n_chunks`, `grid`: the chunk plan's count and chunk-grid shape.
     - `ids`: the chunk ids to verify (default: every marked chunk).
@@ -231,7 +380,7 @@ def verify_chunks(run_dir: Path, names, n_chunks: int, grid: tuple[int, ...],
     bad: dict[int, str] = {}
     ids = sorted(done_chunks(run_dir, n_chunks) if ids is None else ids)
     for cid in ids:
-        record = _read_marker(Path(run_dir) / MARKERS / f"{cid}.done")
+        record = _read_marker(location(run_dir) / MARKERS / f"{cid}.done")
         if record is None:
             bad[cid] = "its marker holds no checksums"
             continue
@@ -260,7 +409,7 @@ class Run:
     through it.
     """
 
-    path: Path
+    path: Location
     manifest: dict
     cfg: Any  # SweepConfig
     attrs: dict
@@ -271,7 +420,8 @@ class Run:
 
         **Arguments:**
 
-        - `run_dir`: a directory written by ``hrcmap sweep``.
+        - `run_dir`: a directory written by ``hrcmap sweep``: a path, an fsspec URL
+          (``s3://bucket/run``) or a :class:`~._location.Location`.
         - `require_complete`: refuse a run whose chunks are not all marked done.
         - `verify`: re-hash every chunk file against its marker and refuse on a mismatch.
 
@@ -280,7 +430,7 @@ class Run:
         """
         from ._config import parse_config
 
-        path = Path(run_dir)
+        path = location(run_dir)
         if not path.is_dir():
             raise InputError("RUN_DIR", f"{path} is not a folder holding an hrcmap run")
         manifest = read_manifest(path)
@@ -367,9 +517,9 @@ class Run:
         return self.cfg.model.point_values(self.cfg, swept)
 
 
-def read_root_attrs(run_dir: Path) -> dict:
+def read_root_attrs(run_dir) -> dict:
     """The store's root attributes, read from its metadata without opening the arrays."""
-    meta = Path(run_dir) / STORE / "zarr.json"
+    meta = location(run_dir) / STORE / "zarr.json"
     try:
         doc = json.loads(meta.read_text())
         attrs = doc["attributes"]
@@ -384,10 +534,10 @@ def read_root_attrs(run_dir: Path) -> dict:
     return attrs
 
 
-def remove_store(run_dir: Path) -> None:
+def remove_store(run_dir) -> None:
     """Delete the store and every marker (before a store is recreated)."""
-    shutil.rmtree(Path(run_dir) / STORE, ignore_errors=True)
-    shutil.rmtree(Path(run_dir) / MARKERS, ignore_errors=True)
+    (location(run_dir) / STORE).rmtree()
+    (location(run_dir) / MARKERS).rmtree()
 
 
 def open_run(run_dir, *, require_complete: bool = False, verify: bool = False):
@@ -395,7 +545,9 @@ def open_run(run_dir, *, require_complete: bool = False, verify: bool = False):
 
     **Arguments:**
 
-    - `run_dir`: a directory written by ``hrcmap sweep`` (str or :class:`~pathlib.Path`).
+    - `run_dir`: a directory written by ``hrcmap sweep``: str or :class:`~pathlib.Path`,
+      or an fsspec URL such as ``s3://bucket/run`` (credentials and endpoint from the
+      environment, e.g. ``AWS_ENDPOINT_URL_S3``; README "Runs on object storage").
     - `require_complete`: refuse (:class:`InputError`) a run that is not finished; by
       default an unfinished run opens, its missing chunks holding fill values (NaN, -1,
       False).
@@ -413,14 +565,14 @@ def check_run(run_dir) -> tuple[list[str], int]:
 
     **Arguments:**
 
-    - `run_dir`: the run directory.
+    - `run_dir`: the run directory (path or URL).
 
     **Returns:** ``(problems, n_verified)``: one line per problem found (a damaged
     manifest or store, a stray marker, an unfinished or damaged chunk, a coordinate that
     differs from the config, an interrupted augmentation) and the number of chunks whose
     files matched their checksums. Raises :class:`InputError` if `run_dir` holds no run.
     """
-    path = Path(run_dir)
+    path = location(run_dir)
     if not path.is_dir():
         raise InputError("RUN_DIR", f"{path} is not a folder")
     problems: list[str] = []
@@ -440,7 +592,7 @@ def check_run(run_dir) -> tuple[list[str], int]:
         for d in run.cfg.dims:
             if d not in ds.coords or not np.array_equal(ds[d].values, run.cfg.axes[d]):
                 problems.append(f"coordinate {d} differs from the stored config")
-        for p in sorted((path / MARKERS).glob("*.done")) if (path / MARKERS).is_dir() else []:
+        for p in (path / MARKERS).glob("*.done"):
             if not p.name.startswith(".") and not (p.stem.isdigit() and int(p.stem) < run.n_chunks):
                 problems.append(f"stray marker {MARKERS}/{p.name} (no such chunk)")
         done = done_chunks(path, run.n_chunks)

@@ -9,6 +9,7 @@ chunk object's bytes and every marker's checksums."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -272,3 +273,43 @@ def test_missing_s3_run_is_one_line(s3, cmd, tmp_path):
     line = one_line_error(cli_run(*args))
     assert f"s3://{BUCKET}/missing" in line
     assert not s3.exists(f"{BUCKET}/missing") and not list(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------- Dask workers
+
+
+def test_dask_worker_processes_write_to_s3(s3, config, reference, tmp_path):
+    """A scheduler and two ``dask worker`` processes (loopback), which know the bucket
+    only from their environment: the run they write equals a local one."""
+    from distributed import Client
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    dask = Path(sys.executable).with_name("dask")
+
+    def start(*args):
+        return subprocess.Popen([str(dask), *args], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+
+    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+    try:
+        procs += [start("worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                        "--no-dashboard", "--name", f"w{i}") for i in range(2)]
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        url = f"s3://{BUCKET}/dask"
+        res = cli_run("sweep", config, "--out", url, "--quiet", *CHUNK, "--executor", "dask",
+                      "--scheduler", address)
+        assert res.exit_code == 0, res.output
+        manifest = json.loads(s3.cat_file(f"{BUCKET}/dask/manifest.json"))
+        assert manifest["last_session"]["executor"] == "dask"
+        assert_same_run(s3, url, reference)
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()

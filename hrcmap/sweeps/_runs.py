@@ -40,6 +40,7 @@ import dataclasses
 import errno
 import fcntl
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -333,10 +334,32 @@ def _digest(path: Location) -> dict | None:
     return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
 
 
+def _digests(files: list[Location]) -> list[dict | None]:
+    """:func:`_digest` of each file; on object storage the reads are concurrent."""
+    if not files or files[0].is_local:
+        return [_digest(f) for f in files]
+    fs = files[0].fs
+    # s3fs asks for each object's size first unless told to read it in one request.
+    opts = {"max_concurrency": 1} if files[0].protocol in ("s3", "s3a") else {}
+    got = files[0]._remote(fs.cat, [f.root for f in files], on_error="return", **opts)
+    out = []
+    for f in files:
+        data = got.get(f.root) if isinstance(got, dict) else None
+        if data is None or isinstance(data, FileNotFoundError):
+            out.append(None)
+        elif isinstance(data, BaseException):
+            raise data
+        else:
+            out.append({"size": len(data), "sha256": hashlib.sha256(data).hexdigest()})
+    return out
+
+
 def chunk_record(run_dir, names, chunk_id: int, grid: tuple[int, ...]) -> dict:
     """Size and sha256 of each variable's file for one chunk (``None``: no file, all fill)."""
     coords = _chunk_coords(chunk_id, grid)
-    return {n: _digest(_chunk_file(run_dir, n, coords)) for n in names}
+    names = list(names)
+    return dict(zip(names, _digests([_chunk_file(run_dir, n, coords) for n in names]),
+                    strict=True))
 
 
 def write_marker(run_dir, chunk_id: int, record: dict) -> None:
@@ -378,6 +401,7 @@ def verify_chunks(run_dir, names, n_chunks: int, grid: tuple[int, ...],
     older hrcmap), a variable missing from it, or a chunk file whose size or sha256 differs.
     """
     bad: dict[int, str] = {}
+    names = list(names)
     ids = sorted(done_chunks(run_dir, n_chunks) if ids is None else ids)
     for cid in ids:
         record = _read_marker(location(run_dir) / MARKERS / f"{cid}.done")
@@ -385,16 +409,18 @@ def verify_chunks(run_dir, names, n_chunks: int, grid: tuple[int, ...],
             bad[cid] = "its marker holds no checksums"
             continue
         coords = _chunk_coords(cid, grid)
-        for name in names:
-            if name not in record:
-                bad[cid] = f"variable {name} is not recorded in its marker"
-                break
-            got = _digest(_chunk_file(run_dir, name, coords))
+        # The first problem in `names` order: a mismatch, or a variable the marker lacks.
+        listed = list(itertools.takewhile(record.__contains__, names))
+        digests = _digests([_chunk_file(run_dir, n, coords) for n in listed])
+        for name, got in zip(listed, digests, strict=True):
             if got != record[name]:
                 what = ("is missing" if got is None else "is not what was written"
                         if record[name] is not None else "should not exist")
                 bad[cid] = f"the chunk file of {name} {what}"
                 break
+        else:
+            if len(listed) < len(names):
+                bad[cid] = f"variable {names[len(listed)]} is not recorded in its marker"
     return bad
 
 

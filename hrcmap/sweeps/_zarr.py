@@ -14,6 +14,8 @@ objects hold the same bytes as a local store's chunk files.
 
 from __future__ import annotations
 
+import asyncio
+
 import dask.array as da
 import numpy as np
 import xarray as xr
@@ -52,25 +54,34 @@ def write_chunk(run_dir, dims, region: tuple[slice, ...],
                 values: dict[str, np.ndarray]) -> None:
     """Write one chunk of every variable into its region of the store.
 
-    On object storage the arrays are written with zarr directly: xarray's region write
-    first re-reads and checks the whole group (about 100 requests a chunk against 40,
-    each a round trip); the chunk objects are the same bytes either way (the values are
-    plain numpy arrays of the stored dtypes, no encoding to apply).
+    On object storage the arrays are written with zarr directly, all at once: xarray's
+    region write first re-reads and checks the whole group, one round trip after another
+    (about 110 requests a chunk of the 12 analysis variables, against 50 here, most of
+    them concurrent). The chunk objects are the same bytes either way: the values are
+    plain numpy arrays of the stored dtypes, with no encoding to apply.
     """
     loc = location(run_dir)
     if not loc.is_local:
-        import zarr
+        from zarr.core.sync import sync
 
-        target = _target(loc)
-        group = zarr.open_group(store=target["store"], mode="r+",
-                                storage_options=target["storage_options"])
-        for name, v in values.items():
-            arr = group[name]
-            arr[region] = np.asarray(v, dtype=arr.dtype)
+        sync(_write_remote(_target(loc), region, values))
         return
     ds = xr.Dataset({k: (dims, v) for k, v in values.items()})
     ds.to_zarr(**_target(run_dir), region=dict(zip(dims, region, strict=True)),
                consolidated=False)
+
+
+async def _write_remote(target: dict, region, values) -> None:
+    from zarr.api.asynchronous import open_group
+
+    group = await open_group(store=target["store"], mode="r+",
+                             storage_options=target["storage_options"])
+
+    async def one(name, v):
+        arr = await group.getitem(name)
+        await arr.setitem(region, np.asarray(v, dtype=arr.dtype))
+
+    await asyncio.gather(*(one(n, v) for n, v in values.items()))
 
 
 def add_variables(run_dir, dims, shape: tuple[int, ...], chunks: tuple[int, ...],

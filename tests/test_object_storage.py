@@ -18,6 +18,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import xarray as xr
 from click.testing import CliRunner
 from helpers import SMALL_SWEEP
 
+from hrcmap import InputError
 from hrcmap.cli import cli
 from hrcmap.sweeps import _runs as runs
 from hrcmap.sweeps import open_run
@@ -219,6 +221,42 @@ def test_lock_object_live_holder_stale_holder_heartbeat_and_repair(s3, config, r
     res = cli_run("sweep", config, "--out", url, "--quiet", "--resume")
     assert res.exit_code == 0 and "1 chunk(s) failed verification" in res.output, res.output
     assert_same_run(s3, url, reference)
+
+
+@pytest.mark.parametrize("stale", [False, True])
+def test_two_writers_racing_for_the_lock_object_one_wins(s3, stale):
+    """Eight threads take the lock of one run at once (a free lock, or a stale one to
+    take over): the conditional PUTs let exactly one of them hold it."""
+    url = f"s3://{BUCKET}/race-{stale}"
+    key = f"{BUCKET}/race-{stale}/{LOCK}"
+    if stale:
+        old = time.time() - runs.LOCK_TTL_S - 5
+        s3.pipe_file(key, json.dumps({"host": "elsewhere", "pid": 1, "token": "x",
+                                      "started": old, "heartbeat": old}).encode())
+    barrier, release = threading.Barrier(8), threading.Event()
+    won, refused = [], []
+
+    def writer(i):
+        barrier.wait()
+        try:
+            with run_lock(url):
+                won.append(i)
+                release.wait(30)
+        except InputError as exc:
+            refused.append(exc.message)
+
+    threads = [threading.Thread(target=writer, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    deadline = time.time() + 30
+    while len(won) + len(refused) < 8 and time.time() < deadline:
+        time.sleep(0.02)
+    assert len(won) == 1 and len(refused) == 7, (won, refused)
+    assert all("being written" in m or "taken over by another" in m for m in refused)
+    release.set()
+    for t in threads:
+        t.join()
+    assert not s3.exists(key)
 
 
 def test_file_url_is_a_local_run(config, reference, tmp_path):

@@ -12,17 +12,23 @@ variables it wrote ~2x faster than zstd level 0 (hrcmap 0.1's codec) and a quart
 smaller (27.7 against 37.5 bytes a point; ``benchmarks/bench_core.py --only scale``). A
 store keeps the codec its metadata declares: chunks are written through that metadata, so
 a resumed older run goes on writing zstd, and variables added later take the store's codec.
+
+`run_dir` is a local path or an fsspec URL (:mod:`._location`); on object storage the
+store is the URL ``RUN_DIR/sweep.zarr`` opened by zarr's ``FsspecStore``, whose chunk
+objects hold the same bytes as a local store's chunk files.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import asyncio
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:  # xarray, dask and zarr are imported where used (start-up time)
     import xarray as xr
+
+from ._location import location
 
 __all__ = ["create_store", "write_chunk", "open_store", "add_variables"]
 
@@ -41,7 +47,15 @@ def _compressors(like=None):
     return (zc.BloscCodec(**CODEC),)
 
 
-def create_store(run_dir: Path, dims, coords: dict[str, np.ndarray], chunks: tuple[int, ...],
+def _target(run_dir) -> dict:
+    """``to_zarr``/``open_zarr`` arguments for the run's store: a path, or URL + options."""
+    loc = location(run_dir) / STORE
+    if loc.is_local:
+        return {"store": loc.path}
+    return {"store": loc.url, "storage_options": dict(loc.options)}
+
+
+def create_store(run_dir, dims, coords: dict[str, np.ndarray], chunks: tuple[int, ...],
                  variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
     """Write the store's metadata and coordinates (no data)."""
     import dask.array as da
@@ -54,25 +68,53 @@ def create_store(run_dir: Path, dims, coords: dict[str, np.ndarray], chunks: tup
         data_vars[name] = xr.Variable(dims, arr, attrs={"units": unit, "description": doc})
     ds = xr.Dataset(data_vars, coords={d: coords[d] for d in dims}, attrs=attrs)
     encoding = {name: {"chunks": chunks, "compressors": _compressors()} for name in variables}
-    ds.to_zarr(run_dir / STORE, mode="w", compute=False, encoding=encoding, consolidated=False)
+    ds.to_zarr(**_target(run_dir), mode="w", compute=False, encoding=encoding,
+               consolidated=False)
 
 
-def write_chunk(run_dir: Path, dims, region: tuple[slice, ...],
+def write_chunk(run_dir, dims, region: tuple[slice, ...],
                 values: dict[str, np.ndarray]) -> None:
     """Write one chunk of every variable into its region of the store.
 
     Through zarr, not ``xarray.to_zarr(region=...)``: the same chunk files (the arrays'
     metadata sets dtype, codec and fill value; xarray adds no encoding to these variables)
     at a fraction of xarray's per-write cost, which was as large as the analysis itself.
+    On object storage, xarray's region write also re-reads and checks the whole group one
+    round trip after another (about 110 requests a chunk of the 12 analysis variables,
+    against 50 here, most of them concurrent).
     """
-    import zarr
+    loc = location(run_dir)
+    if not loc.is_local:
+        from zarr.core.sync import sync
 
-    group = zarr.open_group(Path(run_dir) / STORE, mode="r+", zarr_format=3)
+        sync(_write_remote(_target(loc), region, values))
+        return
+    group = _open_group(run_dir, "r+")
     for name, value in values.items():
         group[name][region] = value
 
 
-def add_variables(run_dir: Path, dims, shape: tuple[int, ...], chunks: tuple[int, ...],
+def _open_group(run_dir, mode: str):
+    """The store's root group, through zarr (a local path or an fsspec URL + options)."""
+    import zarr
+
+    return zarr.open_group(**_target(run_dir), mode=mode, zarr_format=3)
+
+
+async def _write_remote(target: dict, region, values) -> None:
+    from zarr.api.asynchronous import open_group
+
+    group = await open_group(store=target["store"], mode="r+",
+                             storage_options=target["storage_options"])
+
+    async def one(name, v):
+        arr = await group.getitem(name)
+        await arr.setitem(region, np.asarray(v, dtype=arr.dtype))
+
+    await asyncio.gather(*(one(n, v) for n, v in values.items()))
+
+
+def add_variables(run_dir, dims, shape: tuple[int, ...], chunks: tuple[int, ...],
                   variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
     """Create new (empty) variables in an existing store, leaving everything else as it was.
 
@@ -82,25 +124,24 @@ def add_variables(run_dir: Path, dims, shape: tuple[int, ...], chunks: tuple[int
     """
     import dask.array as da
     import xarray as xr
-    import zarr
-
-    group = zarr.open_group(Path(run_dir) / STORE, mode="r")
+    group = _open_group(run_dir, "r")
     like = next((a for n, a in group.arrays() if n not in dims), None)
     tmpl = xr.Dataset(
         {name: (dims, da.full(shape, _FILL[dt], dtype=dt, chunks=chunks),
                 {"units": unit, "description": doc})
          for name, (dt, unit, doc) in variables.items()}, attrs=dict(attrs))
-    tmpl.to_zarr(run_dir / STORE, mode="a", compute=False, consolidated=False,
+    tmpl.to_zarr(**_target(run_dir), mode="a", compute=False, consolidated=False,
                  encoding={n: {"chunks": chunks, "compressors": _compressors(like)}
                            for n in variables})
 
 
-def open_store(run_dir: Path) -> xr.Dataset:
+def open_store(run_dir) -> xr.Dataset:
     """Open a run's dataset lazily.
 
     **Arguments:**
 
-    - `run_dir`: the run directory (str or :class:`~pathlib.Path`) holding ``sweep.zarr``.
+    - `run_dir`: the run directory holding ``sweep.zarr``: str or :class:`~pathlib.Path`,
+      or an fsspec URL such as ``s3://bucket/run``.
 
     **Returns:** :class:`xarray.Dataset` backed by dask, one dimension per swept parameter
     (its values as coordinates); variables of unfinished chunks hold their fill values
@@ -108,4 +149,4 @@ def open_store(run_dir: Path) -> xr.Dataset:
     """
     import xarray as xr
 
-    return xr.open_zarr(Path(run_dir) / STORE, consolidated=False)
+    return xr.open_zarr(**_target(run_dir), consolidated=False)

@@ -273,6 +273,9 @@ def test_file_url_is_a_local_run(config, reference, tmp_path):
     assert cli_run("check", url).exit_code == 0
     xr.testing.assert_identical(open_run(url).load(), open_run(reference).load())
     assert local_tree(run / "sweep.zarr") == local_tree(reference / "sweep.zarr")
+    res = cli_run("report", url, "--format", "html")
+    assert res.exit_code == 0 and f"wrote {run / 'report.html'}" in res.output, res.output
+    assert not list(run.glob(".report*"))  # the local atomic write, no temporary left
 
 
 @pytest.mark.parametrize("out, needle", [

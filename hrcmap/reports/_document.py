@@ -960,9 +960,10 @@ def write_report(run_dir: str | Path, formats: Sequence[str] | str = FORMATS,
     with run_lock(run_dir):  # the report is written into the run: one writer
         doc = run_document(run_dir, validation)
         try:
-            if not isinstance(_dir(run_dir), Path):  # object storage: render, then upload
-                return _write_remote(doc, _dir(run_dir), formats)
-            return write_document(doc, run_dir, formats)
+            where = _dir(run_dir)  # a file:// URL is its local folder
+            if not isinstance(where, Path):  # object storage: render, then upload
+                return _write_remote(doc, where, formats)
+            return write_document(doc, where, formats)
         except OSError as exc:
             raise InputError("RUN_DIR", f"cannot write the report into {run_dir}: "
                                         f"{exc.strerror or exc}") from None

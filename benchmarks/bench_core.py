@@ -298,6 +298,29 @@ def _cores_used(toml, workers, chunk_points=None, reps=2):
     return best
 
 
+def _burn(n):
+    x = 0
+    for i in range(n):
+        x += i * i
+    return x
+
+
+def _machine_parallelism(workers, n=10_000_000):
+    """Throughput of `workers` pure-Python CPU loops in forked processes against one: the
+    most any speed-up against one worker can show on this machine at its present load."""
+    import multiprocessing
+
+    t0 = time.perf_counter()
+    _burn(n)
+    one = time.perf_counter() - t0
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        pool.map(_burn, [1000] * workers)  # started
+        t0 = time.perf_counter()
+        pool.map(_burn, [n] * workers)
+        many = time.perf_counter() - t0
+    return workers * one / many
+
+
 def _eigvals_grid(a, b, block=1 << 18):
     """numpy.linalg.eigvals verdicts on the same a x b grid as the sweep (time in s)."""
     K_Rp, K_Rf = (v.ravel() for v in np.meshgrid(np.linspace(0, 10, a), np.linspace(-5, 10, b),
@@ -418,6 +441,7 @@ def bench_scale(quick: bool, kernels: dict | None):
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     res = {"cores": cores, "load_before": os.getloadavg()}
     res["help_s"] = min(_hrcmap("--help") for _ in range(3))
+    res["machine_parallelism"] = [_machine_parallelism(cores)]
     side = 1000 if quick else 2000
     with tempfile.TemporaryDirectory() as tmp:
         toml = _GRID.format(a=side, b=side, sim="")
@@ -460,6 +484,7 @@ def bench_scale(quick: bool, kernels: dict | None):
     res["zarr_writes"] = _zarr_writes(1 << (18 if quick else 20))
     res["diffrax_point_steps_per_s"] = _diffrax()
     res["kernels"] = kernels
+    res["machine_parallelism"].append(_machine_parallelism(cores))
     res["load_after"] = os.getloadavg()
     return res
 
@@ -468,6 +493,9 @@ def print_scale(r):
     q = ISSUE13
     print("scale: %d cores, load average %.1f before, %.1f after (1 min)"
           % (r["cores"], r["load_before"][0], r["load_after"][0]))
+    print("machine: %d CPU loops in processes ran %s times one loop's throughput (before, "
+          "after): the most a speed-up against one worker can show at this load"
+          % (r["cores"], " and ".join("%.2f" % x for x in r["machine_parallelism"])))
     print("start-up: `hrcmap --help` %.2f s (whole process)" % r["help_s"])
     b = BEFORE13
     n = r["analysis_points"]

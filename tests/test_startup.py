@@ -1,7 +1,8 @@
 """Start-up pays only for what it uses: `hrcmap --help` and an analysis-only sweep import
 neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds.
 
-Each case runs the CLI in a fresh interpreter and lists ``sys.modules`` at exit.
+Each case runs the CLI in a fresh interpreter and lists ``sys.modules`` at exit, and in
+each worker process that computed a chunk (the local executor forks them).
 """
 
 from __future__ import annotations
@@ -25,8 +26,20 @@ FORBIDDEN = ("cvxpy", "clarabel", "mujoco", "matplotlib", "control",
              "hrcmap.validation")
 
 _PROBE = textwrap.dedent("""
-    import json, sys
+    import json, os, sys
     from hrcmap.cli import main
+
+    def logged(*args):  # a worker's modules once its chunk is written
+        n = real(*args)
+        with open(os.path.join(os.environ["PROBE_DIR"], f"worker-{os.getpid()}.json"),
+                  "w") as fh:
+            json.dump(sorted(sys.modules), fh)
+        return n
+
+    if sys.argv[1:2] == ["sweep"]:  # (--help must not import the sweep machinery)
+        from hrcmap.sweeps import _run
+
+        real, _run.run_chunk = _run.run_chunk, logged
     try:
         main(sys.argv[1:])
     except SystemExit as exc:
@@ -41,7 +54,8 @@ _PROBE = textwrap.dedent("""
 def _imported(*args: str, cwd: Path) -> tuple[list[str], object, str]:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
-        "JAX_COMPILATION_CACHE_DIR": str(cwd / "jax-cache")}  # not the user's cache
+        "JAX_COMPILATION_CACHE_DIR": str(cwd / "jax-cache"),  # not the user's cache
+        "PROBE_DIR": str(cwd)}
     proc = subprocess.run([sys.executable, "-c", _PROBE, *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
     lines = proc.stdout.splitlines()
@@ -83,8 +97,12 @@ def test_analysis_sweep_imports_nothing_heavy(tmp_path):
     mods, code, out = _imported("sweep", str(cfg), "--out", str(tmp_path / "run"), "--quiet",
                                 cwd=tmp_path)
     assert code == 0, out
-    assert "hrcmap.analysis._stability" in mods  # the sweep really ran the analysis
     assert _forbidden(mods) == []
+    workers = [json.loads(p.read_text()) for p in tmp_path.glob("worker-*.json")]
+    assert workers  # the chunks ran in forked workers, whose modules count too
+    for wmods in workers:
+        assert "hrcmap.analysis._stability" in wmods  # the sweep really ran the analysis
+        assert _forbidden(wmods) == []
     ds = xr.open_zarr(tmp_path / "run" / "sweep.zarr", consolidated=False)
     assert ds["stable"].shape == (7, 5)
     assert np.isfinite(ds["spectral_abscissa"].values).all()

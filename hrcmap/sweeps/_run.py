@@ -628,6 +628,7 @@ def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
     1.74 + 1.73 CPU s against 2.81 on one worker).
     """
     import multiprocessing
+    import warnings
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
@@ -637,7 +638,12 @@ def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
                                initializer=_one_core_worker,
                                initargs=(os.getpid(), str((Path(out) / LOCK).resolve())))
     try:
-        return _run_pool(pool, out, cfg, plan, todo, bar, workers)
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns on any fork of a process with threads; here the only
+            # ones are Zarr's idle I/O loop and its pool, which Zarr resets in the child.
+            warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to "
+                                    r"deadlocks", category=DeprecationWarning)
+            return _run_pool(pool, out, cfg, plan, todo, bar, workers)
     except BrokenProcessPool:
         raise RunError("--workers", f"a worker process died during the run ({out}); rerun "
                                     "with --resume to compute the chunks it left") from None

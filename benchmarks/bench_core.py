@@ -456,34 +456,153 @@ def print_scale(r):
     for label, z in r["zarr_writes"].items():
         print("  zarr writes, %s: %.3g points/s, %.1f bytes/point"
               % (label, z["points_per_s"], z["bytes_per_point"]))
-    k = r["kernels"]
-    if k:
-        for integ in ("exact", "rk4"):
-            print("kernel %s: %.3g point-steps/s = %.2fx the issue's %.3g, %.2fx its target "
-                  "%.3g, %.2fx the C loop's %.3g"
-                  % (integ, k[integ], k[integ] / q[f"{integ}_then"], q[f"{integ}_then"],
-                     k[integ] / q[f"{integ}_target"], q[f"{integ}_target"],
-                     k[integ] / q[f"{integ}_c"], q[f"{integ}_c"]))
-        d = r["diffrax_point_steps_per_s"]
-        if d:
-            print("diffrax Tsit5 (measured here): %.3g point-steps/s; hrcmap rk4 / diffrax %.0fx"
-                  % (d, k["rk4"] / d))
-        else:
-            print("diffrax not installed; the issue quotes %.3g point-steps/s for it: "
-                  "hrcmap rk4 / that %.0fx" % (q["diffrax_tsit5"], k["rk4"] / q["diffrax_tsit5"]))
+    if r["kernels"]:
+        print_kernels(r["kernels"], r["diffrax_point_steps_per_s"])
+
+
+# ----------------------------------------------------------------- kernels (issue 13)
+
+_C_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "c_kernels.c")
+
+
+def _c_kernels(tmp):
+    """benchmarks/c_kernels.c compiled here (cc -O3 -march=native), or None without cc."""
+    import ctypes
+    import shutil
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    so = os.path.join(tmp, "c_kernels.so")
+    if cc is None or subprocess.run([cc, "-O3", "-march=native", "-shared", "-fPIC", "-o", so,
+                                     _C_SOURCE], capture_output=True).returncode:
+        return None
+    lib = ctypes.CDLL(so)
+    ptr, size, dbl = ctypes.POINTER(ctypes.c_double), ctypes.c_size_t, ctypes.c_double
+    lib.exact_map.argtypes = [size, size, ptr, ptr, dbl, ptr, ptr]
+    lib.rk4.argtypes = [size, size, dbl, ptr, ptr] + [dbl] * 7 + [ptr, ptr]
+    return lib
+
+
+def _cpu_best(fn, reps=3):
+    """Least CPU time of `reps` calls after a warm-up: on a shared machine the CPU time of
+    a process pinned to one core is what that core gave it, whoever else queued there."""
+    fn()
+    times = []
+    for _ in range(reps):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return min(times)
+
+
+def kernel_worker(n, steps, dt=1e-3):
+    """Point-steps/s of hrcmap's exact and rk4 `simulate` on this process's CPUs, beside
+    the C loops of c_kernels.c and a numpy loop of the exact map, all in this process."""
+    p = grid_points(n)
+    res = {}
+    for integ in ("exact", "rk4"):
+        res[integ] = n * steps / _cpu_best(lambda integ=integ: simulate(
+            p, duration=steps * dt, dt=dt, integrator=integ))
+    rng = np.random.default_rng(6)
+    G = rng.uniform(-1e-3, 1e-3, (16, n))
+    c = rng.uniform(-1e-6, 1e-6, (4, n))
+    x, peak = np.zeros((4, n)), np.zeros(n)
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = _c_kernels(tmp)
+        if lib is not None:
+            import ctypes
+
+            def ptr(a):
+                return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+            kp, kf = np.asarray(p.K_Rp, float), np.asarray(p.K_Rf, float)
+            res["c_exact"] = n * steps / _cpu_best(lambda: lib.exact_map(
+                n, steps, ptr(G), ptr(c), 30.0, ptr(x), ptr(peak)), reps=5)
+            res["c_rk4"] = n * steps / _cpu_best(lambda: lib.rk4(
+                n, steps, dt, ptr(kp), ptr(kf), 10.0, 10.0, 50.0, 10.0, 30.0, 0.0, 0.1, ptr(x),
+                ptr(peak)), reps=5)
+    tmp1, tmp2 = np.empty(n), np.empty(n)
+
+    def numpy_exact(k=max(steps // 10, 1)):  # what a user writes without a kernel compiler
+        X = np.zeros((4, n))
+        pk = np.zeros(n)
+        for _ in range(k):
+            new = []
+            for i in range(4):
+                acc = np.multiply(G[4 * i], X[0])
+                for j in range(1, 4):
+                    acc += np.multiply(G[4 * i + j], X[j], out=tmp1)
+                acc += c[i]
+                new.append(acc)
+            for i in range(4):
+                X[i] += new[i]
+            np.abs(np.multiply(X[0] + X[1], 30.0, out=tmp2), out=tmp2)
+            np.maximum(pk, tmp2, out=pk)
+        return k
+
+    res["numpy_exact"] = n * max(steps // 10, 1) / _cpu_best(numpy_exact)
+    return res
+
+
+def bench_kernels(quick: bool):
+    """Per-core kernel figures: `kernel_worker` in a child pinned to one core, XLA's CPU
+    client single-threaded; the machine's load average is recorded beside them."""
+    n, steps = (4096, 1000) if quick else (16384, 2000)
+    env = {**os.environ, "XLA_FLAGS": (os.environ.get("XLA_FLAGS", "")
+                                       + " --xla_cpu_multi_thread_eigen=false").strip()}
+    core = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+    load = os.getloadavg()
+    out = subprocess.run([sys.executable, os.path.abspath(__file__), "--kernel-worker",
+                          f"{n},{steps}"], env=env, preexec_fn=pin, capture_output=True,
+                         text=True, check=True).stdout
+    res = json.loads(out.strip().splitlines()[-1])
+    res.update(points=n, steps=steps, core=core, load=load, load_after=os.getloadavg())
+    return res
+
+
+def print_kernels(k, diffrax_figure):
+    """hrcmap's kernels beside the C loops (measured now, and as issue 13 quotes them)."""
+    q = ISSUE13
+    print("kernels, one core (core %s, XLA single-threaded, CPU time), %d points x %d steps, "
+          "load average %.1f before, %.1f after (1 min):"
+          % (k["core"], k["points"], k["steps"], k["load"][0], k["load_after"][0]))
+    for integ in ("exact", "rk4"):
+        here = k.get(f"c_{integ}")
+        print("  %s: %.3g point-steps/s = %.2fx the issue's hrcmap %.3g, %.2fx its target %.3g, "
+              "%.2fx its C loop %.3g; %s"
+              % (integ, k[integ], k[integ] / q[f"{integ}_then"], q[f"{integ}_then"],
+                 k[integ] / q[f"{integ}_target"], q[f"{integ}_target"],
+                 k[integ] / q[f"{integ}_c"], q[f"{integ}_c"],
+                 "C loop here %.3g (hrcmap %.2fx)" % (here, k[integ] / here) if here
+                 else "no C compiler here"))
+    print("  numpy loop of the exact map here: %.3g point-steps/s (hrcmap exact %.0fx)"
+          % (k["numpy_exact"], k["exact"] / k["numpy_exact"]))
+    if diffrax_figure:
+        print("  diffrax Tsit5 (measured here, both cores): %.3g point-steps/s; hrcmap rk4 / "
+              "diffrax %.0fx" % (diffrax_figure, k["rk4"] / diffrax_figure))
+    else:
+        print("  diffrax not installed; the issue quotes %.3g point-steps/s for it: hrcmap rk4 "
+              "/ that %.0fx" % (q["diffrax_tsit5"], k["rk4"] / q["diffrax_tsit5"]))
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", help="also write the figures to this file")
-    ap.add_argument("--only", choices=["all", "core", "scale"], default="all",
-                    help="core: the figures above; scale: issue 13's (start-up, workers, Zarr)")
+    ap.add_argument("--only", choices=["all", "core", "scale", "kernels"], default="all",
+                    help="core: the figures above; scale: issue 13's (start-up, workers, Zarr); "
+                         "kernels: issue 13's per-core kernel figures only")
+    ap.add_argument("--kernel-worker", help=argparse.SUPPRESS)  # POINTS,STEPS: bench_kernels
     args = ap.parse_args()
     q = args.quick
+    if args.kernel_worker:
+        print(json.dumps(kernel_worker(*map(int, args.kernel_worker.split(",")))))
+        return
+    if args.only == "kernels":
+        print_kernels(bench_kernels(q), _diffrax())
+        return
     if args.only == "scale":
-        k = bench_simulation(4096 if q else 16384, 1.0, 1e-3)
-        res = {"scale": bench_scale(q, k)}
+        res = {"scale": bench_scale(q, bench_kernels(q))}
         print_scale(res["scale"])
         if args.json:
             with open(args.json, "w") as fh:
@@ -518,7 +637,7 @@ def main():
     print("this process peak RSS %.0f MB" % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                             / 1024))
     if args.only == "all":
-        res["scale"] = bench_scale(q, s)
+        res["scale"] = bench_scale(q, bench_kernels(q))
         print_scale(res["scale"])
     if args.json:
         with open(args.json, "w") as fh:

@@ -205,6 +205,40 @@ def test_vmap_batch_equals_point_by_point():
             assert_allclose(batch[k][i], single[k], rtol=1e-13, atol=1e-15, err_msg=k)
 
 
+def test_shared_leaves_as_scalars_equal_point_by_point():
+    """Leaves shared by every point (scalars, stride-0 broadcast views) reach the kernel as
+    scalars, the others per point: a mixed batch, padded chunks, per-point switching rules
+    and initial states agree with simulating each point alone."""
+    n, rng = 7, np.random.default_rng(21)
+    sc = SCENARIOS["fig7_workspace"]
+    vals = {k: s.default for k, s in PARAMETERS.items()} | sc.values | PAPER
+    vals["x_Hr"] = 0.0
+    vals["K_Hd"] = np.broadcast_to(np.float64(50.0), (n,))  # a sweep's fixed value
+    vals["K_HR"] = rng.uniform(20, 40, n)
+    vals["T_switch"] = rng.uniform(0, 0.3, n)
+    vals["x_ws1"] = rng.uniform(0.002, 0.01, n)
+    X0 = np.zeros((n, 4))
+    X0[:, 0] = rng.uniform(-0.01, 0.01, n)
+    pm = CoupledParams.create(**{k: vals[k] for k in MODEL_FIELDS})
+    rm = SwitchRules.create(**{k: vals[k] for k in SWITCH_FIELDS})
+    kw = dict(duration=0.5, dt=1e-3, switched=True)
+    batch, _ = simulate(pm, rm, X0=X0, chunk=3, **kw)
+    assert batch["switches"].max() > 0  # the rules act, so their per-point values matter
+    for i in range(n):
+        one = {k: float(np.asarray(v).reshape(-1)[i % np.size(v)]) for k, v in vals.items()}
+        p1 = CoupledParams.create(**{k: one[k] for k in MODEL_FIELDS})
+        r1 = SwitchRules.create(**{k: one[k] for k in SWITCH_FIELDS})
+        single, _ = simulate(p1, r1, X0=X0[i], **kw)
+        for k in batch:
+            assert_allclose(batch[k][i], single[k], rtol=1e-12, atol=1e-14, err_msg=k)
+    # A shared value held as a real array (per point) gives the same maps.
+    vals["K_Hd"] = np.full(n, 50.0)
+    pm2 = CoupledParams.create(**{k: vals[k] for k in MODEL_FIELDS})
+    again, _ = simulate(pm2, rm, X0=X0, chunk=3, **kw)
+    for k in batch:
+        assert_allclose(again[k], batch[k], rtol=1e-12, atol=1e-14, err_msg=k)
+
+
 def test_settling_time_of_a_first_order_like_response():
     p = CoupledParams.create(K_Rp=6.0, K_Rf=0.0, x_Rr=0.1, **PAPER)
     out, tr = simulate(p, duration=10.0, dt=1e-3, trajectory=True, decimate=1)

@@ -16,6 +16,12 @@ Two integrators, both float64, one ``lax.scan`` over time, ``vmap`` over points:
 
 A state component beyond ``diverge_bound`` or non-finite marks the point ``diverged``: its
 state is frozen from then on, so nothing overflows; that is a result, never an error.
+
+Speed (issue 13): one kernel per batch, compiled with XLA's classic CPU loop emitter, one
+step per loop iteration, and the leaves shared by every point held as scalars. Results are
+float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
+them together, so the last bits (about 1e-15 relative) can change with the JAX version or
+with a leaf passed per point rather than shared.
 """
 
 from __future__ import annotations
@@ -242,8 +248,10 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         # Divergence is checked once per stored sample, not per step (the check costs as
         # much as the step); a sample that fails keeps the last good state and peak.
         X, sup, peak, div, t_div = carry
+        # Not unrolled: XLA would fuse the unrolled steps into one kernel per state
+        # component, each recomputing all four components of every step.
         block = jax.lax.fori_loop(0, decimate, lambda i, c: inner(j * decimate + i, c),
-                                  (X, sup, peak), unroll=decimate if decimate <= 16 else 8)
+                                  (X, sup, peak))
         Xn = block[0]
         # |x| <= bound is False for NaN and infinities too.
         ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
@@ -288,16 +296,41 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
     return out, traj
 
 
-@functools.partial(jax.jit, static_argnames=("environment", "integrator", "switched", "dt",
-                                             "n_steps", "decimate", "trajectory", "ramps",
-                                             "enabled"))
-def _simulate_batch(p, rules, X0, *, environment, integrator, switched, dt, n_steps, decimate,
-                    trajectory, ramps, enabled):
+_STATIC = ("environment", "integrator", "switched", "dt", "n_steps", "decimate", "trajectory",
+           "ramps", "enabled", "varying")
+
+
+def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt, n_steps,
+                         decimate, trajectory, ramps, enabled, varying):
     fn = functools.partial(_simulate_point, environment=environment, integrator=integrator,
                            switched=switched, dt=dt, n_steps=n_steps, decimate=decimate,
                            ramps=ramps, enabled=enabled)
-    out, traj = jax.vmap(fn)(p, rules, X0)
+    # Leaves that are the same for every point stay scalars: the step reads only what
+    # varies (two gains in a K_Rp x K_Rf map instead of some thirty arrays).
+    axes = [type(tree)(**{k: 0 if pre + k in varying else None for k in tree.as_dict()})
+            for pre, tree in (("p.", p), ("r.", rules))]
+    out, traj = jax.vmap(fn, in_axes=(*axes, 0))(p, rules, X0)
     return (out, traj) if trajectory else (out, None)
+
+
+#: XLA's classic CPU loop emitter runs these elementwise step kernels 2-3x faster than
+#: the newer fusion emitters (measured on AVX-512, benchmarks/bench_core.py --only kernels);
+#: only the simulator's own kernel is compiled with it, and only where XLA knows the option.
+_CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def _batch_kernel():
+    try:
+        jax.jit(lambda x: x + 1.0, compiler_options=_CPU_OPTIONS)(np.zeros(1))
+        options = _CPU_OPTIONS
+    except Exception:  # noqa: BLE001 - an XLA without the option: its default emitters
+        options = None
+    return jax.jit(_simulate_batch_impl, static_argnames=_STATIC, compiler_options=options)
+
+
+def _simulate_batch(p, rules, X0, **static):
+    return _batch_kernel()(p, rules, X0, **static)
 
 
 def _default_decimate(n_steps: int, target: int = 200) -> int:
@@ -320,7 +353,9 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
 
     **Arguments:**
 
-    - `p`: :class:`CoupledParams` with scalar or broadcastable array leaves.
+    - `p`: :class:`CoupledParams` with scalar or broadcastable array leaves. A leaf that is
+      a scalar or a broadcast view (``np.broadcast_to``, stride 0) is shared by every point
+      and read once, not per point.
     - `rules`: :class:`SwitchRules` (only used with ``switched=True``; defaults otherwise);
       also carries ``diverge_bound``.
     - `duration`, `dt`: span and fixed step in seconds; `duration` must be whole steps.
@@ -361,7 +396,11 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     X0 = np.zeros(4) if X0 is None else np.asarray(X0, dtype=np.float64)
     shape = np.broadcast_shapes(*(v.shape for v in leaves.values()), X0.shape[:-1])
     n = int(np.prod(shape))
-    flat = {k: np.broadcast_to(v, shape).reshape(n) for k, v in leaves.items()}
+    # A leaf is shared by all points when it is a scalar or a broadcast view (stride 0:
+    # how the sweeps pass fixed values); those go to the kernel as scalars.
+    varying = frozenset(k for k, v in leaves.items() if v.size > 1 and any(v.strides))
+    flat = {k: (np.broadcast_to(v, shape).reshape(n) if k in varying else v.reshape(-1)[0])
+            for k, v in leaves.items()}
     X0f = np.broadcast_to(X0, shape + (4,)).reshape(n, 4)
     ramps = bool(np.any(flat["p.v_Rr"] != 0) or np.any(flat["p.v_Hr"] != 0))
     # Rules that no point switches on are compiled out (static, like `ramps`).
@@ -370,21 +409,30 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     if chunk < 1:
         raise InputError("simulate.chunk", "must be at least 1")
     size = min(int(chunk), n)
-    outs, trajs = [], []
-    for lo in range(0, n, size):
-        idx = np.minimum(np.arange(lo, lo + size), n - 1)  # pad the last chunk
-        pb = CoupledParams(**{k[2:]: jnp.asarray(v[idx]) for k, v in flat.items()
-                              if k.startswith("p.")})
-        rb = SwitchRules(**{k[2:]: jnp.asarray(v[idx]) for k, v in flat.items()
-                            if k.startswith("r.")})
-        o, tj = _simulate_batch(pb, rb, jnp.asarray(X0f[idx]), environment=environment,
-                                integrator=integrator, switched=bool(switched), dt=float(dt),
-                                n_steps=n_steps, decimate=int(decimate),
-                                trajectory=bool(trajectory), ramps=ramps, enabled=enabled)
-        m = min(size, n - lo)
+    static = dict(environment=environment, integrator=integrator, switched=bool(switched),
+                  dt=float(dt), n_steps=n_steps, decimate=int(decimate),
+                  trajectory=bool(trajectory), ramps=ramps, enabled=enabled, varying=varying)
+    outs, trajs, running = [], [], None
+
+    def collect(m, res):
+        o, tj = res
         outs.append({k: np.asarray(v)[:m] for k, v in o.items()})
         if tj is not None:
             trajs.append({k: np.asarray(v)[:m] for k, v in tj.items()})
+
+    for lo in range(0, n, size):
+        m = min(size, n - lo)
+        # The last chunk is padded so that one compiled kernel serves every call.
+        sel = slice(lo, lo + size) if m == size else np.minimum(np.arange(lo, lo + size), n - 1)
+        pb = CoupledParams(**{k[2:]: v[sel] if k in varying else v for k, v in flat.items()
+                              if k.startswith("p.")})
+        rb = SwitchRules(**{k[2:]: v[sel] if k in varying else v for k, v in flat.items()
+                            if k.startswith("r.")})
+        res = _simulate_batch(pb, rb, X0f[sel], **static)
+        if running is not None:  # dispatch is asynchronous: collect the previous chunk now
+            collect(*running)
+        running = (m, res)
+    collect(*running)
     out = {k: np.concatenate([o[k] for o in outs]).reshape(shape) for k in outs[0]}
     traj = None
     if trajectory:

@@ -301,18 +301,46 @@ def _solve_hessenberg(H, refl, rhs):
     return y
 
 
-def _scale_exponent(A):
-    """Integer e with 2^e ~ max |A_ij| (0 for a zero matrix), A (n, n, ...)."""
-    big = jnp.max(jnp.abs(A), axis=(0, 1))
-    return jnp.where(big > 0, jnp.round(jnp.log2(jnp.where(big > 0, big, 1.0))), 0.0
-                     ).astype(jnp.int32)
+_SQRT2 = float(np.sqrt(2.0))
+
+
+def _pow2(e):
+    """2.0**e as float64 for integer arrays e in [-1022, 1023], exact (the exponent bits
+    set directly: ``jnp.ldexp`` costs several times more)."""
+    return jax.lax.bitcast_convert_type((e.astype(jnp.int64) + 1023) << 52, jnp.float64)
+
+
+def _scale(At):
+    """A (n, n, ...) divided by the power of two 2^e ~ max |A_ij| (module docstring,
+    step 1). **Returns:** ``(A 2^-e, down, up)``: down(x) = x 2^-e and up(x, k) =
+    x 2^(k e), exact where the result is representable."""
+    big = jnp.max(jnp.abs(At), axis=(0, 1))
+    pos = big > 0
+    if At.dtype != jnp.float64:  # float32 (x64 disabled): the generic, slower route
+        e = jnp.where(pos, jnp.round(jnp.log2(jnp.where(pos, big, 1.0))), 0.0
+                      ).astype(jnp.int32)
+        return (jnp.ldexp(At, -e), lambda x: jnp.ldexp(x, -e),
+                lambda x, k: jnp.ldexp(x, k * e))
+    # e = round(log2 big) from the exponent bits: floor(log2 big), plus 1 at or above
+    # sqrt(2) 2^floor; clipped so that 2^-e and 2^e are normal floats.
+    bits = jax.lax.bitcast_convert_type(big, jnp.int64)
+    e = jnp.clip(((bits >> 52) & 0x7FF) - 1023, -1022, 1022)
+    e = jnp.where(pos, jnp.minimum(e + (big * _pow2(-e) >= _SQRT2), 1022), 0)
+    # Materialised once: otherwise XLA recomputes e inside every consumer's loop.
+    down, up = jax.lax.optimization_barrier((_pow2(-e), _pow2(e)))
+
+    def rescale(x, k):
+        # 2^(k e) for k > 1 may leave the float range: ldexp (one array, rarely)
+        return x * up if k == 1 else jnp.ldexp(x, k * e.astype(jnp.int32))
+
+    return At * down, lambda x: x * down, rescale
 
 
 def _analysis(At, bt, tol, abscissa):
     """The analysis variables from A (n, n, ...) and b (n, ...) or None, points last."""
     n = At.shape[0]
-    e = _scale_exponent(At)
-    H, refl = _hessenberg(jnp.ldexp(At, -e))
+    As, down, rescale = _scale(At)
+    H, refl = _hessenberg(As)
     c = _char_poly(H)
     cs = _char_poly(H, absolute=True)
     piv, size, _ = _routh(c, cs)
@@ -330,19 +358,19 @@ def _analysis(At, bt, tol, abscissa):
         "stable": stable,
         "marginal": marginal,
         "crossing": crossing.astype(jnp.int8),
-        "det_neg_A": jnp.ldexp(an, n * e),
+        "det_neg_A": rescale(an, n),
         "hurwitz_margin": rl / jnp.where(sl > 0, sl, 1.0),
     }
     if abscissa:
         x, y, conv = _abscissa(c, H)
         r = jnp.hypot(x, y)
-        out["spectral_abscissa"] = jnp.ldexp(x, e)
+        out["spectral_abscissa"] = rescale(x, 1)
         out["damping_ratio"] = jnp.where(r > 0, -x / jnp.where(r > 0, r, 1.0), jnp.nan)
-        out["dominant_imag"] = jnp.ldexp(y, e)
+        out["dominant_imag"] = rescale(y, 1)
         out["converged"] = conv
     if bt is None:
         bt = jnp.zeros_like(At[0])
-    xs = _solve_hessenberg(H, refl, -jnp.ldexp(bt, -e))
+    xs = _solve_hessenberg(H, refl, -down(bt))
     ok = stable & jnp.all(jnp.isfinite(xs), 0)
     out["x_eq"] = jnp.moveaxis(jnp.where(ok, xs, jnp.nan), 0, -1)
     out["eq_exists"] = ok
@@ -364,10 +392,11 @@ def linear_char_poly(A):
     a_n = det(-A)).
     """
     At = jnp.moveaxis(jnp.asarray(A), (-2, -1), (0, 1))
-    e = _scale_exponent(At)
-    H, _ = _hessenberg(jnp.ldexp(At, -e))
+    As, _, rescale = _scale(At)
+    H, _ = _hessenberg(As)
     c = _char_poly(H)
-    return jnp.stack([jnp.ldexp(jnp.ones_like(c[-1]) * ck, k * e) for k, ck in enumerate(c)],
+    one = jnp.ones_like(c[-1])
+    return jnp.stack([one if k == 0 else rescale(one * ck, k) for k, ck in enumerate(c)],
                      axis=-1)
 
 

@@ -480,3 +480,30 @@ def test_frac_check_sees_non_affine_entries(text, name):
         return frac_eval(tree, {**base, name: base[name] + x})
 
     assert _difference(f, 2, Fraction(1)) != 0
+
+
+# -- one implementation: config numbers ("pi/2") are the entry language's number subset
+
+
+def test_number_value_is_the_entry_language_subset():
+    import hrcmap._numbers as numbers
+    import hrcmap.kinds._expr as expr
+
+    assert expr.compile_expr is numbers.compile_expr and expr.Expr is numbers.Expr
+    for text in ("pi/2", "-3*pi/4", " (1 + 2) * pi ", "+2", "2*(pi-1)/4", "1e-3", "7"):
+        assert numbers.number_value(text, "f") == float(compile_expr(text, (), "f").numpy({}))
+    # what the entry language refuses, number_value refuses with its own one-line message
+    for text in ("k", "1 +", "a.b", "True", "1j", "-" * 150 + "1"):
+        with pytest.raises(InputError) as e:
+            numbers.number_value(text, "sweep.x.stop")
+        assert e.value.field == "sweep.x.stop"
+        assert "expression of numbers, pi, + - * / and parentheses" in str(e.value)
+    # ... and what it allows beyond the subset (powers, functions) is still refused
+    for text in ("pi**2", "sqrt(2)", "abs(-1)"):
+        compile_expr(text, (), "f")
+        with pytest.raises(InputError, match="expression of numbers, pi"):
+            numbers.number_value(text, "f")
+    with pytest.raises(InputError, match="divides by zero"):
+        numbers.number_value("1/(pi-pi)", "f")
+    with pytest.raises(InputError, match="is not finite"):
+        numbers.number_value("1e308*10", "f")

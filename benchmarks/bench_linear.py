@@ -13,12 +13,19 @@ best of 3) for
 
 with the accuracy against numpy eigvals (max |abscissa error| / spectral radius, verdict
 mismatches away from the boundary) and the share of points the fast abscissa hands to
-the numpy fallback.
+the numpy fallback; and the first-call wall time at n = 12 (compile included: the loop
+form above UNROLL_MAX, docs/model.md §7.4), measured first, in a fresh process.
+
+Every speed is also printed as a ratio against the issue's target (issue 11: the generic
+path at n = 4 within 3x of the quartic path; n = 6 >= 1e6 points/s, compute), with the
+1-minute load average before and after (the machine is shared: compare ratios from one
+run, not absolute rates across runs).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import jax
@@ -76,13 +83,38 @@ def accuracy(A, r):
     return err, int(np.sum(r["stable"][away] != (sa[away] < 0)))
 
 
+#: Issue 11's targets.
+TARGET_N4_RATIO, TARGET_N6_RATE = 3.0, 1e6
+
+
+def verdict(ok):
+    return "meets target" if ok else "MISSES target"
+
+
+def first_call_n12():
+    """Wall time of the first linear_analysis call at n = 12 (one block of points, then a
+    whole chunk: the two kernel sizes linear_analysis compiles per n)."""
+    A = random_matrices(12, 1 << 14, seed=1)
+    t0 = time.perf_counter()
+    linear_analysis(A[:1000])
+    t1 = time.perf_counter()
+    linear_analysis(A)
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     N = 1 << (16 if args.quick else 18)
     chunk = 1 << 14
-    print(f"jax {jax.__version__}, devices {jax.devices()}, {N} points, kernel chunk {chunk}")
+    load0 = os.getloadavg()[0]
+    print(f"jax {jax.__version__}, devices {jax.devices()}, {N} points, kernel chunk {chunk}, "
+          f"{os.cpu_count()} CPUs, load average {load0:.2f}")
+    blk, whole = first_call_n12()
+    print(f"n=12 first call (compile included): one block {blk:.1f} s, then a whole chunk "
+          f"{whole:.1f} s (unrolled code before this loop form: 40-70 s under load)")
 
     rng = np.random.default_rng(0)
     pts = {"K_Rp": rng.uniform(0.5, 10, N), "K_Rf": rng.uniform(-5.0, 10, N), **PAPER}
@@ -97,6 +129,10 @@ def main():
           f"(quartic/generic {q / g:.2f}x) | generic kernel {k4:,.0f}/s "
           f"(quartic/kernel {q / k4:.2f}x) | fast-path converged {conv4:.4f} | "
           f"max |abscissa err|/rho {err:.1e}, verdict mismatches {mis}")
+    print(f"  target: generic within {TARGET_N4_RATIO:.0f}x of quartic: public "
+          f"{q / g / TARGET_N4_RATIO:.2f} of the allowed ratio "
+          f"({verdict(q / g <= TARGET_N4_RATIO)}), kernel {q / k4 / TARGET_N4_RATIO:.2f} "
+          f"({verdict(q / k4 <= TARGET_N4_RATIO)})")
 
     for n in (6, 12):
         M = N if n == 6 else N // 8
@@ -108,6 +144,12 @@ def main():
         print(f"n={n}: kernel {kr:,.0f}/s | linear_analysis {M / t_pub:,.0f}/s | numpy eigvals "
               f"{M / t_np:,.0f}/s | fast-path converged {conv:.4f} | "
               f"max |abscissa err|/rho {err:.1e}, verdict mismatches {mis}")
+        if n == 6:
+            print(f"  target: >= {TARGET_N6_RATE:.0e} points/s: kernel "
+                  f"{kr / TARGET_N6_RATE:.2f} of it ({verdict(kr >= TARGET_N6_RATE)}), "
+                  f"linear_analysis {M / t_pub / TARGET_N6_RATE:.2f} "
+                  f"({verdict(M / t_pub >= TARGET_N6_RATE)})")
+    print(f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
 
 
 if __name__ == "__main__":

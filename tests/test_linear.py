@@ -280,3 +280,56 @@ def test_box_requires_multi_affine_and_valid_box():
 def test_bad_input_raises_input_error(A, b):
     with pytest.raises(InputError):
         linear_analysis(A, b)
+
+
+# ------------------------------------------------------------------ loop form (n > 8)
+
+
+def test_loop_form_equals_unrolled_form(monkeypatch):
+    """Above UNROLL_MAX the Hessenberg, Givens and Newton loops are lax.fori_loop bodies on
+    whole rows: forced at n = 6, they agree with the unrolled code to rounding."""
+    import hrcmap.analysis._linear as lin
+
+    A = _random(6, 64, 21)
+    b = np.random.default_rng(21).standard_normal((64, 6))
+    out = {}
+    with jax.enable_x64(True):
+        for um in (8, 1):
+            monkeypatch.setattr(lin, "UNROLL_MAX", um)
+            f = jax.jit(lambda A, b: lin._analysis(jnp.moveaxis(A, 0, -1),
+                                                 jnp.moveaxis(b, 0, -1), lin.TOL, True))
+            out[um] = jax.tree.map(np.asarray, f(jnp.asarray(A), jnp.asarray(b)))
+    ref, loop = out[8], out[1]
+    for k in ("stable", "marginal", "crossing", "eq_exists", "converged"):
+        np.testing.assert_array_equal(loop[k], ref[k], err_msg=k)
+    rho = np.abs(np.linalg.eigvals(A)).max(1)
+    conv = ref["converged"]
+    assert conv.mean() > 0.9
+    np.testing.assert_allclose(loop["spectral_abscissa"][conv], ref["spectral_abscissa"][conv],
+                               rtol=0, atol=1e-12 * rho.max())
+    np.testing.assert_allclose(loop["x_eq"], ref["x_eq"], rtol=1e-11, atol=1e-13)
+
+
+@pytest.mark.parametrize("n", [9, 12])
+def test_loop_form_on_constructed_spectra(n):
+    """The loop form (n > 8) against known spectra: stable, unstable (real / complex
+    crossing) and on the boundary (an imaginary pair, a zero root)."""
+    rest = [complex(-0.5 - 0.1 * k, 1.0 + k) for k in range((n - 3) // 2)]
+    rest += [-1.0 - 0.3 * k for k in range(n - 3 - 2 * len(rest))]
+    cases = [  # (the three extra eigenvalues, stable, crossing, marginal)
+        ([-0.2, complex(-0.05, 3.0)], True, 0, False),
+        ([0.3, complex(-0.05, 3.0)], False, 1, False),
+        ([-0.2, complex(0.05, 3.0)], False, 2, False),
+        ([-0.2, complex(0.0, 3.0)], False, 2, True),
+        ([0.0, complex(-0.05, 3.0)], False, 1, True),
+    ]
+    A = np.stack([_similar(extra + rest, s) for s, (extra, *_) in enumerate(cases)])
+    assert A.shape[-1] == n
+    r = linear_analysis(A, np.ones(n))
+    ev = np.linalg.eigvals(A)
+    for i, (_, stable, crossing, marginal) in enumerate(cases):
+        assert r["stable"][i] == stable and r["crossing"][i] == crossing, i
+        assert r["marginal"][i] == marginal, i
+    np.testing.assert_allclose(r["spectral_abscissa"], ev.real.max(1), atol=1e-9)
+    x = np.linalg.solve(A[0], -np.ones(n))
+    np.testing.assert_allclose(r["x_eq"][0], x, rtol=1e-8, atol=1e-10)

@@ -40,6 +40,14 @@ blocks of 1024 points that stay in cache), which XLA fuses into a few loops; bat
 6. **Equilibrium** x_eq = -A^-1 b from the same Hessenberg form: Givens QR of H (no
    pivoting needed), back substitution, the reflectors applied back.
 
+**Compiled size.** Up to :data:`UNROLL_MAX` = 8 states the loops over columns, Givens
+rotations and Newton steps are unrolled at trace time (the fastest code); above it they
+are ``lax.fori_loop`` bodies on whole rows and columns (the same arithmetic plus exact
+zeros), because XLA's compile time grows steeply with the unrolled program: the first
+call at n = 12 went from about 40 s to about 15 s (bench_linear.py), at about half the
+speed per point. The characteristic polynomial stays unrolled (its loop form ran 40x
+slower).
+
 **Tolerance policy (boundary points).** With ``tol`` (default 1e-10, relative):
 
 - ``stable``: r_k > tol s_k for k = 1..n-1 and a_n > tol a_bar_n;
@@ -109,11 +117,14 @@ LINEAR_ANALYSIS_VARIABLES = {
 def _hessenberg(H):
     """Householder reduction of H (n, n, ...) (points last) to upper Hessenberg Q^T H Q.
 
-    Array operations on whole rows and columns (a few per step, so the compiled program
-    stays small at n = 12). **Returns:** ``(H, reflectors)``; reflector k is
-    ``(v, beta)``, v of shape (n-k-1, ...), acting on indices k+1..n-1 as
-    I - beta v v^T (beta = 0 where the column is already reduced)."""
+    Array operations on whole rows and columns, unrolled over the columns.
+    **Returns:** ``(H, reflectors)``; reflector k is ``(v, beta)``, v of shape
+    (n-k-1, ...), acting on indices k+1..n-1 as I - beta v v^T (beta = 0 where the
+    column is already reduced). Above :data:`UNROLL_MAX` states: :func:`_hessenberg_loop`.
+    """
     n = H.shape[0]
+    if n > UNROLL_MAX:
+        return _hessenberg_loop(H)
     refl = []
     for k in range(n - 2):
         x = H[k + 1:, k]
@@ -134,12 +145,61 @@ def _hessenberg(H):
     return H, refl
 
 
+def _index_shape(n, H, axis):
+    """arange(n) shaped to broadcast along `axis` of H (n, n, ...) or H[0] (n, ...)."""
+    shape = [1] * H.ndim
+    shape[axis] = n
+    return jnp.arange(n).reshape(shape)
+
+
+def _hessenberg_loop(H):
+    """:func:`_hessenberg` as a ``lax.fori_loop`` over the columns: each step works on
+    the whole matrix with the reflector's vector zero outside rows k+1..n-1 (the same
+    arithmetic plus exact zeros; about twice the flops, a compiled program independent
+    of n). **Returns:** ``(H, (V, B))``: V (n - 2, n, ...) the full-length vectors,
+    B (n - 2, ...) their betas."""
+    n = H.shape[0]
+    rows, cols = _index_shape(n, H, 0), _index_shape(n, H, 1)
+    r1 = rows[:, 0]
+
+    def step(k, s):
+        H, V, B = s
+        x = jax.lax.dynamic_index_in_dim(H, k, 1, keepdims=False)  # column k, (n, ...)
+        xm = jnp.where(r1 > k, x, 0.0)
+        x0 = jax.lax.dynamic_index_in_dim(x, k + 1, 0, keepdims=False)
+        nrm = jnp.sqrt(jnp.sum(xm * xm, 0))
+        alpha = jnp.where(x0 >= 0, -nrm, nrm)  # -sign(x0) |x|: no cancellation in v0
+        v = jnp.where(r1 == k + 1, x0 - alpha, xm)
+        vtv = jnp.sum(v * v, 0)
+        live = vtv > 0
+        beta = jnp.where(live, 2.0 / jnp.where(live, vtv, 1.0), 0.0)
+        w = beta * jnp.sum(v[:, None] * H, 0)
+        H = H - v[:, None] * jnp.where(cols[0] > k, w, 0.0)[None]
+        # Column k becomes alpha e_1 exactly (no rounding residue below the subdiagonal).
+        col = jnp.where(r1 == k + 1, alpha, 0.0)
+        newcol = jnp.where(r1 > k, jnp.where(live, col, x), x)
+        H = jnp.where(cols == k, newcol[:, None], H)
+        u = beta * jnp.sum(H * v[None], 1)
+        H = H - u[:, None] * v[None]
+        V = jax.lax.dynamic_update_index_in_dim(V, v, k, 0)
+        B = jax.lax.dynamic_update_index_in_dim(B, beta, k, 0)
+        return H, V, B
+
+    V = jnp.zeros((n - 2,) + H.shape[:1] + H.shape[2:], H.dtype)
+    B = jnp.zeros((n - 2,) + H.shape[2:], H.dtype)
+    H, V, B = _fori(0, n - 2, step, (H, V, B))
+    return H, (V, B)
+
+
 def _char_poly(H, absolute=False):
     """Coefficients [1, a_1, ..., a_n] of det(lambda I - H), H (n, n, ...) upper
     Hessenberg, by La Budde's recursion (module docstring, step 3).
 
     ``absolute=True`` runs the recursion on |H| with every sign +: coefficients a_bar_k
-    bounding the terms summed in a_k (the cancellation scale of the tolerance)."""
+    bounding the terms summed in a_k (the cancellation scale of the tolerance).
+
+    Unrolled at every n: a loop form (p_k right-aligned in vectors of length n + 1, one
+    masked weighted sum per k) compiled faster at n = 12 but ran 40x slower."""
     n = H.shape[0]
     Hf = jnp.abs(H) if absolute else H
     sg = 1.0 if absolute else -1.0
@@ -253,15 +313,17 @@ def _abscissa(c, H, steps=None, newton=None):
     p_lo = _horner_complex(c, lo, jnp.zeros_like(lo))[0]
     x = mid
     y = jnp.where(p_lo < 0, 0.0, jnp.sqrt(jnp.maximum(w2, 0.0)))
-    step = jnp.full_like(x, jnp.inf)
-    for _ in range(newton):
+
+    def newton_step(_, s):
+        x, y, _ = s
         pr, pi, dr, di = _horner_complex(c, x, y)
         m = dr * dr + di * di
         inv = 1.0 / jnp.where(m > 0, m, 1.0)
         ux, uy = (pr * dr + pi * di) * inv, (pi * dr - pr * di) * inv
         ux, uy = jnp.where(m > 0, ux, 0.0), jnp.where(m > 0, uy, 0.0)
-        x, y = x - ux, y - uy
-        step = jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
+        return x - ux, y - uy, jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
+
+    x, y, step = _loop(0, newton, newton_step, (x, y, jnp.full_like(x, jnp.inf)), n)
     size = 1.0 + jnp.abs(x) + jnp.abs(y)
     slack = 1e-12 * size
     # Newton may have found a root that is not the rightmost (a near tie in the bracket):
@@ -273,32 +335,89 @@ def _abscissa(c, H, steps=None, newton=None):
 
 def _solve_hessenberg(H, refl, rhs):
     """x with Q H Q^T x = rhs (H (n, n, ...) Hessenberg, rhs (n, ...)): reflect, Givens QR
-    of H (backward stable, no pivoting needed), back substitution, reflect back."""
+    of H (backward stable, no pivoting needed), back substitution, reflect back.
+
+    The Givens and substitution steps are :func:`_loop` bodies on whole rows (entries
+    left of the diagonal are rotated too, never read), so that a large n compiles as a
+    loop."""
     n = H.shape[0]
-    for k, (v, beta) in enumerate(refl):  # Q^T rhs
-        w = beta * jnp.sum(v * rhs[k + 1:], 0)
-        rhs = rhs.at[k + 1:].add(-v * w)
-    R = H
-    for k in range(n - 1):
-        a, b = R[k, k], R[k + 1, k]
+    rhs = _reflect(refl, rhs, forward=True)
+
+    def givens(k, s):
+        R, rhs = s
+        rows = jax.lax.dynamic_slice_in_dim(R, k, 2, 0)  # rows k, k + 1
+        a = jax.lax.dynamic_index_in_dim(rows[0], k, 0, keepdims=False)
+        b = jax.lax.dynamic_index_in_dim(rows[1], k, 0, keepdims=False)
         r = jnp.hypot(a, b)
         live = r > 0
         c = jnp.where(live, a / jnp.where(live, r, 1.0), 1.0)
         s = jnp.where(live, b / jnp.where(live, r, 1.0), 0.0)
-        x, y = R[k, k:], R[k + 1, k:]
-        R = R.at[k, k:].set(c * x + s * y).at[k + 1, k:].set(c * y - s * x)
-        x, y = rhs[k], rhs[k + 1]
-        rhs = rhs.at[k].set(c * x + s * y).at[k + 1].set(c * y - s * x)
-    y = [None] * n
-    for i in range(n - 1, -1, -1):
-        acc = rhs[i] - sum(R[i, j] * y[j] for j in range(i + 1, n))
-        y[i] = acc / jnp.where(R[i, i] != 0, R[i, i], 1.0)
-    y = jnp.stack(y)
-    for k in range(len(refl) - 1, -1, -1):  # Q y
-        v, beta = refl[k]
-        w = beta * jnp.sum(v * y[k + 1:], 0)
-        y = y.at[k + 1:].add(-v * w)
-    return y
+        x, y = rows[0], rows[1]
+        R = jax.lax.dynamic_update_slice_in_dim(
+            R, jnp.stack([c * x + s * y, c * y - s * x]), k, 0)
+        f = jax.lax.dynamic_slice_in_dim(rhs, k, 2, 0)
+        rhs = jax.lax.dynamic_update_slice_in_dim(
+            rhs, jnp.stack([c * f[0] + s * f[1], c * f[1] - s * f[0]]), k, 0)
+        return R, rhs
+
+    R, rhs = _loop(0, n - 1, givens, (H, rhs), n)
+    cols = jnp.arange(n).reshape((n,) + (1,) * (H.ndim - 2))
+
+    def substitute(j, y):
+        i = n - 1 - j
+        row = jax.lax.dynamic_index_in_dim(R, i, 0, keepdims=False)
+        rii = jax.lax.dynamic_index_in_dim(row, i, 0, keepdims=False)
+        acc = jax.lax.dynamic_index_in_dim(rhs, i, 0, keepdims=False) - jnp.sum(
+            jnp.where(cols > i, row, 0.0) * y, 0)
+        return jax.lax.dynamic_update_index_in_dim(
+            y, acc / jnp.where(rii != 0, rii, 1.0), i, 0)
+
+    y = _loop(0, n, substitute, jnp.zeros_like(rhs), n)
+    return _reflect(refl, y, forward=False)
+
+
+def _reflect(refl, y, forward):
+    """Q^T y (forward) or Q y with the reflectors of :func:`_hessenberg` (a list) or of
+    :func:`_hessenberg_loop` (stacked full-length vectors)."""
+    if isinstance(refl, list):
+        order = range(len(refl)) if forward else range(len(refl) - 1, -1, -1)
+        for k in order:
+            v, beta = refl[k]
+            w = beta * jnp.sum(v * y[k + 1:], 0)
+            y = y.at[k + 1:].add(-v * w)
+        return y
+    V, B = refl
+    m = V.shape[0]
+
+    def step(j, y):
+        k = j if forward else m - 1 - j
+        v = jax.lax.dynamic_index_in_dim(V, k, 0, keepdims=False)
+        beta = jax.lax.dynamic_index_in_dim(B, k, 0, keepdims=False)
+        return y - v * (beta * jnp.sum(v * y, 0))
+
+    return _fori(0, m, step, y)
+
+
+#: Largest n whose loops are unrolled at trace time (fastest code); above it they are
+#: ``lax.fori_loop`` (a compiled program that does not grow with n: seconds, not a minute).
+UNROLL_MAX = 8
+
+
+def _fori(lo, hi, body, init):
+    """``lax.fori_loop`` whose trip count XLA cannot see: it would unroll a short loop
+    (and compile for a minute at n = 12), which is what the loop is there to avoid."""
+    hi = jax.lax.optimization_barrier(jnp.asarray(hi, jnp.int32))
+    return jax.lax.fori_loop(jnp.asarray(lo, jnp.int32), hi, body, init)
+
+
+def _loop(lo, hi, body, init, n):
+    """``body(i, state)`` for i = lo .. hi-1: unrolled for n <= UNROLL_MAX, else a
+    ``lax.fori_loop`` (same arithmetic either way)."""
+    if n > UNROLL_MAX:
+        return _fori(lo, hi, body, init)
+    for i in range(lo, hi):
+        init = body(i, init)
+    return init
 
 
 _SQRT2 = float(np.sqrt(2.0))

@@ -333,3 +333,16 @@ def test_loop_form_on_constructed_spectra(n):
     np.testing.assert_allclose(r["spectral_abscissa"], ev.real.max(1), atol=1e-9)
     x = np.linalg.solve(A[0], -np.ones(n))
     np.testing.assert_allclose(r["x_eq"][0], x, rtol=1e-8, atol=1e-10)
+
+
+def test_point_function_without_x64_uses_the_float32_route():
+    """The exponent-bit scaling is float64 only: float32 input (x64 disabled) takes the
+    ldexp route (no dtype-truncation warnings, the right verdict and abscissa)."""
+    import warnings
+
+    A = _similar([-1.0, complex(-0.5, 2.0), 0.5], 3)
+    with jax.enable_x64(False), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = jax.jit(linear_analysis_point)(jnp.asarray(A, jnp.float32))
+    assert r["stable"].dtype == bool and not bool(r["stable"]) and int(r["crossing"]) == 1
+    assert abs(float(r["spectral_abscissa"]) - 0.5) < 1e-4

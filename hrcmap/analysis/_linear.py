@@ -435,7 +435,8 @@ def _scale(At):
     x 2^(k e), exact where the result is representable."""
     big = jnp.max(jnp.abs(At), axis=(0, 1))
     pos = big > 0
-    if At.dtype != jnp.float64:  # float32 (x64 disabled): the generic, slower route
+    if At.dtype != jnp.float64 or jax.dtypes.canonicalize_dtype(jnp.int64) != np.int64:
+        # float32, or x64 disabled: the generic, slower route
         e = jnp.where(pos, jnp.round(jnp.log2(jnp.where(pos, big, 1.0))), 0.0
                       ).astype(jnp.int32)
         return (jnp.ldexp(At, -e), lambda x: jnp.ldexp(x, -e),

@@ -1,5 +1,6 @@
 """Start-up pays only for what it uses: `hrcmap --help` and an analysis-only sweep import
-neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds.
+neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds,
+nor xarray, pandas or dask (the sweep writes its store through zarr; issue 13).
 
 Each case runs the CLI in a fresh interpreter and lists ``sys.modules`` at exit, and in
 each worker process that computed a chunk (the local executor forks them).
@@ -23,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = ("cvxpy", "clarabel", "mujoco", "matplotlib", "control",
              "hrcmap.kinds.otg", "hrcmap.kinds.penducobot", "hrcmap.sim.otg",
              "hrcmap.sim.penducobot", "hrcmap.analysis._lmi", "hrcmap.reports",
-             "hrcmap.validation")
+             "hrcmap.validation", "xarray", "pandas", "dask", "distributed")
 
 _PROBE = textwrap.dedent("""
     import json, os, sys

@@ -52,6 +52,7 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
     from ..sweeps import example_text, load_config, parse_config, run_sweep
     from ..sweeps._config import apply_set
     from ..sweeps._location import location
+    from ..sweeps._zarr import store_variables
 
     if (config is None) == (example is None):
         raise InputError("CONFIG", "give a CONFIG.toml file or --example NAME (not both)")
@@ -59,9 +60,10 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
         cfg = parse_config(apply_set(tomllib.loads(example_text(example)), sets))
     else:
         cfg = load_config(config, sets)
-    ds = run_sweep(cfg, out, resume=resume, chunk_points=chunk_points, executor=executor,
-                   scheduler=scheduler, progress=not quiet, max_chunks=max_chunks,
-                   allow_large=allow_large, workers=workers,
-                   tls={"ca": tls_ca, "cert": tls_cert, "key": tls_key})
+    run_sweep(cfg, out, resume=resume, chunk_points=chunk_points, executor=executor,
+              scheduler=scheduler, progress=not quiet, max_chunks=max_chunks,
+              allow_large=allow_large, workers=workers,
+              tls={"ca": tls_ca, "cert": tls_cert, "key": tls_key}, dataset=False)
+    n_vars = len(store_variables(out, cfg.dims))  # (through zarr: no xarray at start-up)
     click.echo(f"wrote {location(out) / 'sweep.zarr'}: {' x '.join(map(str, cfg.shape))} points "
-               f"({', '.join(cfg.dims)}), {len(ds.data_vars)} variables")
+               f"({', '.join(cfg.dims)}), {n_vars} variables")

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from .._errors import InputError
 from ._location import Location, location
@@ -24,6 +24,9 @@ from ._runs import (
     write_marker,
 )
 from ._zarr import add_variables, open_store, write_chunk
+
+if TYPE_CHECKING:  # (xarray only where a dataset is returned: start-up time)
+    import xarray as xr
 
 __all__ = ["augment_run", "certify_run"]
 

@@ -43,7 +43,7 @@ from ._runs import (
     write_manifest,
     write_marker,
 )
-from ._zarr import create_store, open_store, write_chunk
+from ._zarr import array_layout, create_store, open_store, write_chunk
 
 __all__ = ["ChunkPlan", "plan_chunks", "run_sweep", "run_chunk", "check_out_dir",
            "default_workers", "EXECUTORS"]
@@ -95,14 +95,16 @@ def plan_chunks(shape: tuple[int, ...], target_points: int) -> ChunkPlan:
 
 
 def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
     import jax
-    import xarray
     import zarr
 
     from .. import __version__
 
+    # xarray's version from its installed metadata: a sweep does not import xarray (start-up).
     return {"hrcmap": __version__, "python": platform.python_version(), "jax": jax.__version__,
-            "numpy": np.__version__, "xarray": xarray.__version__, "zarr": zarr.__version__}
+            "numpy": np.__version__, "xarray": version("xarray"), "zarr": zarr.__version__}
 
 
 def check_out_dir(out: Path, resume: bool, cfg: SweepConfig) -> bool:
@@ -202,20 +204,20 @@ def _store_intact(out: Path, cfg: SweepConfig, plan: ChunkPlan) -> bool:
     """The store's metadata opens and holds every variable with the run's shape."""
     try:
         attrs = read_root_attrs(out)
-        ds = open_store(out)
+        arrays = array_layout(out)  # (through zarr, as the sweep writes: no xarray)
     except Exception:  # any damage to the metadata: the store is rebuilt
         return False
     want = cfg.model.variables(cfg)
     return attrs.get("config_hash") == cfg.hash and all(
-        v in ds and ds[v].shape == cfg.shape for v in want)
+        d in arrays for d in cfg.dims) and all(
+        v in arrays and arrays[v][0] == cfg.shape for v in want)
 
 
 def _rebuild_manifest(out: Path, cfg: SweepConfig) -> dict | None:
     """A manifest from the store's own metadata, when manifest.json was lost or damaged."""
     try:
         attrs = read_root_attrs(out)
-        ds = open_store(out)
-        chunks = tuple(ds[next(iter(cfg.model.variables(cfg)))].encoding["chunks"])
+        chunks = array_layout(out)[next(iter(cfg.model.variables(cfg)))][1]
     except Exception:
         return None
     if attrs.get("config_hash") != cfg.hash:
@@ -313,7 +315,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
               chunk_points: int | None = None, executor: str = "local",
               scheduler: str | None = None, progress: bool = True,
               max_chunks: int | None = None, allow_large: bool = False,
-              workers: int | None = None, tls: dict | None = None):
+              workers: int | None = None, tls: dict | None = None, dataset: bool = True):
     """Run (or resume) a sweep into ``out``; returns the dataset (lazily opened).
 
     Holds the run directory's lock throughout; on resume every finished chunk's files
@@ -342,6 +344,12 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
     - `tls`: TLS files for a remote `scheduler`, ``{"ca": path, "cert": path, "key": path}``
       (a :class:`distributed.Security` with encryption required; the address must be
       ``tls://``).
+    - `dataset`: open and return the run's dataset (this imports xarray, pandas and dask);
+      False returns None, for callers that do not read the results (the ``hrcmap sweep``
+      CLI, which counts the store's variables with :func:`~._zarr.store_variables`).
+
+    **Returns:** the run's :class:`xarray.Dataset` (:func:`~._zarr.open_store`), or None
+    where `dataset` is False.
 
     Raises :class:`InputError` for bad input (nothing written) and
     :class:`~hrcmap.sweeps._runs.RunError` when Dask workers left chunks unwritten or the
@@ -400,7 +408,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, resume: bool = False,
             client.close()
         if cluster is not None:
             cluster.close()
-    return open_store(out)
+    return open_store(out) if dataset else None
 
 
 def _check_workers(out: Path, cfg: SweepConfig, plan: ChunkPlan, todo, done) -> None:

@@ -1,7 +1,7 @@
 """Zarr storage backend for sweep results (``RUN_DIR/sweep.zarr``).
 
 The store is created once, with every variable's full shape and the chunk layout of the
-run, and without data (a dask-backed template written with ``compute=False``). Each chunk
+run, and without data (through zarr, with the metadata xarray's ``to_zarr`` wrote). Each chunk
 of work then writes exactly one Zarr chunk of every variable, through zarr directly (the
 store's own array metadata: its codec, fill values); the run layer (:mod:`._runs`) then
 records the chunk files' checksums in the chunk's marker. Chunk writes are aligned to
@@ -21,16 +21,20 @@ objects hold the same bytes as a local store's chunk files.
 from __future__ import annotations
 
 import asyncio
+import base64
+import dataclasses
+import struct
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # xarray, dask and zarr are imported where used (start-up time)
+if TYPE_CHECKING:  # xarray and zarr are imported where used (start-up time)
     import xarray as xr
 
 from ._location import location
 
-__all__ = ["create_store", "write_chunk", "open_store", "add_variables"]
+__all__ = ["create_store", "write_chunk", "open_store", "add_variables", "store_variables",
+           "array_layout"]
 
 STORE = "sweep.zarr"
 _FILL = {"bool": False, "int8": -1, "int32": -1, "float64": np.nan}
@@ -42,8 +46,9 @@ def _compressors(like=None):
     """Zarr compressors for new arrays: those of the store's array `like`, else :data:`CODEC`."""
     import zarr.codecs as zc
 
-    if like is not None:
-        return like.compressors
+    if like is not None:  # blosc's typesize is the new array's own (as xarray wrote it)
+        return tuple(dataclasses.replace(c, typesize=None) if isinstance(c, zc.BloscCodec)
+                     else c for c in like.compressors)
     return (zc.BloscCodec(**CODEC),)
 
 
@@ -57,19 +62,43 @@ def _target(run_dir) -> dict:
 
 def create_store(run_dir, dims, coords: dict[str, np.ndarray], chunks: tuple[int, ...],
                  variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
-    """Write the store's metadata and coordinates (no data)."""
-    import dask.array as da
-    import xarray as xr
+    """Write the store's metadata and coordinates (no data).
+
+    Through zarr directly, writing the metadata ``xarray.Dataset.to_zarr(compute=False)``
+    wrote for a dask-backed template (every ``zarr.json`` byte-identical; guarded by
+    ``tests/test_zarr_metadata.py``), so a sweep need not import xarray, pandas or dask.
+    """
+    import zarr
 
     shape = tuple(len(coords[d]) for d in dims)
-    data_vars = {}
+    group = zarr.open_group(**_target(run_dir), mode="w", zarr_format=3)
+    group.attrs.put(dict(attrs))  # (xarray writes the root attributes as one put)
+    for d in dims:
+        values = np.asarray(coords[d])
+        # As xarray writes an in-memory coordinate: zarr's default chunks and codecs.
+        arr = _create_array(group, d, (d,), values.shape, values.dtype, "auto", "auto", {})
+        arr[...] = values
+    compressors = _compressors()
     for name, (dtype, unit, doc) in variables.items():
-        arr = da.full(shape, _FILL[dtype], dtype=dtype, chunks=chunks)
-        data_vars[name] = xr.Variable(dims, arr, attrs={"units": unit, "description": doc})
-    ds = xr.Dataset(data_vars, coords={d: coords[d] for d in dims}, attrs=attrs)
-    encoding = {name: {"chunks": chunks, "compressors": _compressors()} for name in variables}
-    ds.to_zarr(**_target(run_dir), mode="w", compute=False, encoding=encoding,
-               consolidated=False)
+        _create_array(group, name, dims, shape, np.dtype(dtype), chunks, compressors,
+                      {"units": unit, "description": doc})
+
+
+def _create_array(group, name: str, dims, shape, dtype: np.dtype, chunks, compressors,
+                  attrs: dict):
+    """One array as xarray creates it: fill value NaN for floats (with the CF attribute
+    ``_FillValue``, base64 of its little-endian bytes, after the variable's own attributes),
+    None (zarr's default: 0/False) otherwise; then the attributes in one put."""
+    attrs = dict(attrs)
+    fill = None
+    if dtype.kind == "f":
+        fill = np.nan
+        attrs["_FillValue"] = base64.standard_b64encode(struct.pack("<d", fill)).decode()
+    arr = group.create(name, shape=shape, dtype=dtype, fill_value=fill, chunks=chunks,
+                       compressors=compressors, dimension_names=tuple(dims), overwrite=True,
+                       config={})
+    arr.attrs.put(attrs)
+    return arr
 
 
 def write_chunk(run_dir, dims, region: tuple[slice, ...],
@@ -118,21 +147,46 @@ def add_variables(run_dir, dims, shape: tuple[int, ...], chunks: tuple[int, ...]
                   variables: dict[str, tuple[str, str, str]], attrs: dict) -> None:
     """Create new (empty) variables in an existing store, leaving everything else as it was.
 
-    `attrs` must be the store's current root attributes: xarray rewrites the root group's
-    attributes on every metadata write, so they are passed through unchanged. The new
-    variables take the codec of the store's existing ones.
+    Through zarr, with the metadata xarray's ``to_zarr(mode="a", compute=False)`` wrote
+    (:func:`_create_array`). `attrs` are the store's current root attributes: xarray
+    rewrote them on every metadata write, zarr leaves the root ``zarr.json`` untouched;
+    either way it keeps its bytes. The new variables take the codec of the store's
+    existing ones.
     """
-    import dask.array as da
-    import xarray as xr
-    group = _open_group(run_dir, "r")
+    del attrs  # (kept in the signature: the root attributes are not rewritten)
+    group = _open_group(run_dir, "r+")
     like = next((a for n, a in group.arrays() if n not in dims), None)
-    tmpl = xr.Dataset(
-        {name: (dims, da.full(shape, _FILL[dt], dtype=dt, chunks=chunks),
-                {"units": unit, "description": doc})
-         for name, (dt, unit, doc) in variables.items()}, attrs=dict(attrs))
-    tmpl.to_zarr(**_target(run_dir), mode="a", compute=False, consolidated=False,
-                 encoding={n: {"chunks": chunks, "compressors": _compressors(like)}
-                           for n in variables})
+    compressors = _compressors(like)
+    for name, (dt, unit, doc) in variables.items():
+        _create_array(group, name, dims, shape, np.dtype(dt), chunks, compressors,
+                      {"units": unit, "description": doc})
+
+
+def store_variables(run_dir, dims) -> list[str]:
+    """The names of the store's variables (its arrays other than the coordinates `dims`),
+    read through zarr: what ``open_store(run_dir).data_vars`` lists, without xarray.
+
+    **Arguments:**
+
+    - `run_dir`: the run directory holding ``sweep.zarr`` (a path or an fsspec URL).
+    - `dims`: the run's dimension names (its coordinate arrays).
+
+    **Returns:** list of variable names, sorted.
+    """
+    return sorted(n for n in array_layout(run_dir) if n not in dims)
+
+
+def array_layout(run_dir) -> dict[str, tuple[tuple[int, ...], tuple[int, ...]]]:
+    """Every array of the store (variables and coordinates) with its shape and chunk shape,
+    through zarr (each array's metadata is parsed: damage to any raises).
+
+    **Arguments:**
+
+    - `run_dir`: the run directory holding ``sweep.zarr`` (a path or an fsspec URL).
+
+    **Returns:** dict name -> (shape, chunks).
+    """
+    return {n: (tuple(a.shape), tuple(a.chunks)) for n, a in _open_group(run_dir, "r").arrays()}
 
 
 def open_store(run_dir) -> xr.Dataset:

@@ -107,6 +107,8 @@ def test_analysis_sweep_imports_nothing_heavy(tmp_path):
     ds = xr.open_zarr(tmp_path / "run" / "sweep.zarr", consolidated=False)
     assert ds["stable"].shape == (7, 5)
     assert np.isfinite(ds["spectral_abscissa"].values).all()
+    # the CLI counts the variables through zarr, as xarray lists them
+    assert f"7 x 5 points (K_Rp, K_Rf), {len(ds.data_vars)} variables" in out
 
 
 def test_lazy_registry_and_analysis_api():

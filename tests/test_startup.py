@@ -1,5 +1,6 @@
 """Start-up pays only for what it uses: `hrcmap --help` and an analysis-only sweep import
-neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds.
+neither the certificate stack (cvxpy), MuJoCo, matplotlib nor the otg/penducobot kinds,
+nor xarray, pandas or dask (the sweep writes its store through zarr; issue 13).
 
 Each case runs the CLI in a fresh interpreter and lists ``sys.modules`` at exit, and in
 each worker process that computed a chunk (the local executor forks them).
@@ -23,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = ("cvxpy", "clarabel", "mujoco", "matplotlib", "control",
              "hrcmap.kinds.otg", "hrcmap.kinds.penducobot", "hrcmap.sim.otg",
              "hrcmap.sim.penducobot", "hrcmap.analysis._lmi", "hrcmap.reports",
-             "hrcmap.validation")
+             "hrcmap.validation", "xarray", "pandas", "dask", "distributed")
 
 _PROBE = textwrap.dedent("""
     import json, os, sys
@@ -106,6 +107,8 @@ def test_analysis_sweep_imports_nothing_heavy(tmp_path):
     ds = xr.open_zarr(tmp_path / "run" / "sweep.zarr", consolidated=False)
     assert ds["stable"].shape == (7, 5)
     assert np.isfinite(ds["spectral_abscissa"].values).all()
+    # the CLI counts the variables through zarr, as xarray lists them
+    assert f"7 x 5 points (K_Rp, K_Rf), {len(ds.data_vars)} variables" in out
 
 
 def test_lazy_registry_and_analysis_api():

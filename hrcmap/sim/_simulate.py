@@ -35,6 +35,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._x64 import float64
+from .._xla import cpu_compiler_options
 from ._coupled import (
     accelerations,
     check_environment,
@@ -313,20 +314,11 @@ def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt,
     return (out, traj) if trajectory else (out, None)
 
 
-#: XLA's classic CPU loop emitter runs these elementwise step kernels 2-3x faster than
-#: the newer fusion emitters (measured on AVX-512, benchmarks/bench_core.py --only kernels);
-#: only the simulator's own kernel is compiled with it, and only where XLA knows the option.
-_CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-
-
 @functools.cache
 def _batch_kernel():
-    try:
-        jax.jit(lambda x: x + 1.0, compiler_options=_CPU_OPTIONS)(np.zeros(1))
-        options = _CPU_OPTIONS
-    except Exception:  # noqa: BLE001 - an XLA without the option: its default emitters
-        options = None
-    return jax.jit(_simulate_batch_impl, static_argnames=_STATIC, compiler_options=options)
+    # Only the simulator's own kernel (and the analysis kernels) use the classic emitter.
+    return jax.jit(_simulate_batch_impl, static_argnames=_STATIC,
+                   compiler_options=cpu_compiler_options())
 
 
 def _simulate_batch(p, rules, X0, **static):

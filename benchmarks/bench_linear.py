@@ -1,6 +1,6 @@
 """Benchmark of the generic n-state linear analysis (issue 11).
 
-    PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_linear.py [--quick]
+    PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_linear.py [--quick] [--cpu-devices N]
 
 Prints points per second (compile excluded: every kernel runs once before it is timed;
 best of 3) for
@@ -29,7 +29,6 @@ import os
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from hrcmap.analysis import analyze, linear_analysis
@@ -61,17 +60,22 @@ def random_matrices(n, N, seed=0):
 def kernel_rate(A, chunk):
     """Points/s of the jit kernel alone on device arrays (no numpy edge, no fallback)."""
     chunk = min(chunk, len(A))
+    devs = jax.local_devices()
     with jax.enable_x64(True):
-        blocks = [jnp.asarray(A[i:i + chunk]) for i in range(0, len(A) - chunk + 1, chunk)]
-        b = jnp.zeros(blocks[0].shape[:2])
+        # Chunks to the devices in turn, as linear_analysis does (one per CPU core when
+        # the process has as many CPU devices: --cpu-devices).
+        blocks = [jax.device_put(A[i:i + chunk], devs[k % len(devs)])
+                  for k, i in enumerate(range(0, len(A) - chunk + 1, chunk))]
+        bs = [jax.device_put(np.zeros((chunk, A.shape[-1])), d) for d in devs]
 
         def run():
-            for blk in blocks:
-                out = _linear_jit(blk, b, 1e-10, True, True)
-            jax.block_until_ready(out)
+            outs = [_linear_jit(blk, bs[k % len(devs)], 1e-10, True, True)
+                    for k, blk in enumerate(blocks)]
+            jax.block_until_ready(outs)
 
         t = best_of(run)
-        conv = np.mean(np.asarray(_linear_jit(blocks[0], b, 1e-10, True, True)["converged"]))
+        conv = np.mean(np.asarray(_linear_jit(blocks[0], bs[0], 1e-10, True, True)
+                                  ["converged"]))
     return len(blocks) * chunk / t, conv
 
 
@@ -106,7 +110,12 @@ def first_call_n12():
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--cpu-devices", type=int, default=os.cpu_count(),
+                    help="JAX CPU devices (jax_num_cpu_devices; default one per core); 1 "
+                         "runs every kernel call on one thread, as before issue 11's fix")
     args = ap.parse_args()
+    # Before JAX starts its backend: nothing above has created an array.
+    jax.config.update("jax_num_cpu_devices", args.cpu_devices)
     N = 1 << (16 if args.quick else 18)
     chunk = 1 << 14
     load0 = os.getloadavg()[0]

@@ -346,3 +346,39 @@ def test_point_function_without_x64_uses_the_float32_route():
         r = jax.jit(linear_analysis_point)(jnp.asarray(A, jnp.float32))
     assert r["stable"].dtype == bool and not bool(r["stable"]) and int(r["crossing"]) == 1
     assert abs(float(r["spectral_abscissa"]) - 0.5) < 1e-4
+
+
+def test_chunks_spread_over_several_cpu_devices(tmp_path):
+    """With one JAX CPU device per core (docs/model.md §7.4) the chunks go to the devices
+    in turn: a fresh process with 2 CPU devices gives bit for bit what this one gives,
+    and numpy's verdicts and solutions."""
+    import os
+    import subprocess
+    import sys
+
+    A, b = _random(3, 2100, 11), np.random.default_rng(3).standard_normal((2100, 3))
+    np.savez(tmp_path / "in.npz", A=A, b=b)
+    code = (
+        "import jax, numpy as np\n"
+        "jax.config.update('jax_num_cpu_devices', 2)\n"
+        "from hrcmap.analysis import linear_analysis\n"
+        "assert len(jax.local_devices()) == 2, jax.local_devices()\n"
+        f"d = np.load({str(tmp_path / 'in.npz')!r})\n"
+        "r = linear_analysis(d['A'], d['b'], chunk=1024)\n"
+        f"np.savez({str(tmp_path / 'out.npz')!r}, **r)\n")
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    two = np.load(tmp_path / "out.npz")
+    one = linear_analysis(A, b, chunk=1024)
+    assert set(two.files) == set(one)
+    for k, v in one.items():
+        np.testing.assert_array_equal(two[k], v, err_msg=k)
+    ev = np.linalg.eigvals(A)
+    sa = ev.real.max(1)
+    away = np.abs(sa) > 1e-8 * np.abs(ev).max(1)
+    np.testing.assert_array_equal(two["stable"][away], sa[away] < 0)
+    st_ = two["stable"]
+    x = np.linalg.solve(A[st_], -b[st_][..., None])[..., 0]
+    np.testing.assert_allclose(two["x_eq"][st_], x, rtol=1e-9, atol=1e-12)

@@ -565,6 +565,15 @@ def _linear_jit(A, b, tol, abscissa, has_b):
     return {k: v.reshape((size,) + v.shape[2:]) for k, v in out.items()}
 
 
+def _devices():
+    """The default backend's local devices. Chunks go to them in turn: XLA runs one
+    kernel call on one CPU thread, so a process that asks for one CPU device per core
+    (``jax.config.update("jax_num_cpu_devices", 2)`` before JAX starts, or XLA_FLAGS
+    ``--xla_force_host_platform_device_count=2``) computes on both cores (docs/model.md
+    §7.4). Each device compiles the kernel once."""
+    return jax.local_devices()
+
+
 def _check(A, b):
     """A as float64 (N, n, n) and b as (N, n) or None, with the leading shape."""
     try:
@@ -644,15 +653,17 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
         b = np.where(bad[:, None], 0.0, b)
     # Two kernel sizes per n (a block, or a whole chunk of blocks): compiled once each.
     size = min(int(chunk), BLOCK) if N <= BLOCK else int(chunk)
+    devices = _devices() if size < N else _devices()[:1]
     parts, pending = [], []
-    for lo in range(0, N, size):
+    for i, lo in enumerate(range(0, N, size)):
         m = min(size, N - lo)
         sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), N - 1)
-        pending.append((m, _linear_jit(jnp.asarray(A[sel]), jnp.asarray(b[sel]), float(tol),
-                                       bool(abscissa), True)))
-        # Two chunks in flight: the host prepares one while the kernel runs the other,
-        # and memory stays bounded by the chunk size.
-        while pending and (lo + size >= N or len(pending) > 2):
+        dev = devices[i % len(devices)]
+        pending.append((m, _linear_jit(jax.device_put(A[sel], dev), jax.device_put(b[sel], dev),
+                                       float(tol), bool(abscissa), True)))
+        # One chunk per device plus one in flight: the host prepares one while the
+        # kernels run, and memory stays bounded by the chunk size.
+        while pending and (lo + size >= N or len(pending) > len(devices) + 1):
             m0, out = pending.pop(0)
             parts.append({k: np.array(v)[:m0] for k, v in out.items()})
     res = {k: np.concatenate([q[k] for q in parts]) if len(parts) > 1 else parts[0][k]

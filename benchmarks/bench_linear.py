@@ -20,6 +20,12 @@ Every speed is also printed as a ratio against the issue's target (issue 11: the
 path at n = 4 within 3x of the quartic path; n = 6 >= 1e6 points/s, compute), with the
 1-minute load average before and after (the machine is shared: compare ratios from one
 run, not absolute rates across runs).
+
+``--cpu-devices`` (default: one per core) sets ``jax_num_cpu_devices``: the generic path
+hands its chunks to the devices in turn (docs/model.md §7.4), so ``--cpu-devices 1`` is the
+one-thread figure. The quartic ``analyze`` runs on one device either way, so at more than
+one device the n = 4 ratio compares the generic path on every core with the quartic path
+on one.
 """
 
 from __future__ import annotations

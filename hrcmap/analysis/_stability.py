@@ -366,18 +366,44 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
 
 
 def _abscissa_and_instability(stable, a1, a2, a3, a4) -> dict:
-    root = _rightmost_root(a1, a2, a3, a4)
+    # One root for both outputs: without the barrier XLA recomputes its last Newton step
+    # in each output's loop.
+    root = jax.lax.optimization_barrier(_rightmost_root(a1, a2, a3, a4))
     return {"spectral_abscissa": root.real,
             "instability": _instability(stable, root, a1, a2, a3, a4)}
+
+
+#: Points per tile of the batch kernel: the root finder's some thirty intermediate arrays
+#: of a tile stay in cache (untiled, each a chunk long, they went through memory: 1.4x).
+_TILE = 8192
+
+
+def _root_point(p, environment):
+    s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
+    a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)
+    return _abscissa_and_instability(hurwitz(a1, a2, a3, a4)[0], a1, a2, a3, a4)
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
 def _analyze_jit(p, environment, abscissa, batched, size):
     # Parameters that are the same for every point stay scalars (in_axes None): no
     # broadcast copies to read, which dominated the cost of the cheap variables.
-    axes = CoupledParams(**{k: (0 if k in batched else None) for k in p.as_dict()})
-    return jax.vmap(analyze_point, in_axes=(axes, None, None), axis_size=size)(
-        p, environment, abscissa)
+    leaves = p.as_dict()
+    axes = CoupledParams(**{k: (0 if k in batched else None) for k in leaves})
+    out = jax.vmap(analyze_point, in_axes=(axes, None, None), axis_size=size)(
+        p, environment, abscissa and size <= _TILE)
+    if not abscissa or size <= _TILE:
+        return out
+    # The root by tiles (lax.map): a tile's some thirty intermediate arrays stay in cache,
+    # where a chunk's went through memory. Only the root: tiling the cheap variables
+    # changes XLA's fusion of them, hence their last bits (x_R_eq, Delta3).
+    tiles = -(-size // _TILE)
+    pad = tiles * _TILE - size
+    # Edge padding: the padded points are real points (no NaN paths), then dropped.
+    xs = {k: jnp.pad(leaves[k], (0, pad), mode="edge").reshape(tiles, _TILE) for k in batched}
+    roots = jax.lax.map(lambda t: jax.vmap(_root_point, in_axes=(axes, None), axis_size=_TILE)(
+        CoupledParams(**(leaves | t)), environment), xs)
+    return out | {k: v.reshape(tiles * _TILE)[:size] for k, v in roots.items()}
 
 
 @float64

@@ -426,7 +426,10 @@ def analyze(p: CoupledParams, environment: str = "none",
     leaves = {k: np.asarray(v, dtype=np.float64) for k, v in p.as_dict().items()}
     shape = np.broadcast_shapes(*(v.shape for v in leaves.values()))
     n = int(np.prod(shape))
-    varying = {k for k, v in leaves.items() if v.size > 1 and np.ptp(v) > 0}
+    # A broadcast view of one value (stride 0, as sweeps pass fixed parameters) is constant
+    # without a pass over it (np.ptp over 15 of them was ~10% of a chunk's analysis).
+    varying = {k for k, v in leaves.items()
+               if v.size > 1 and any(v.strides) and np.ptp(v) > 0}
     flat = {k: (np.broadcast_to(v, shape).reshape(n) if k in varying else v.reshape(-1)[0])
             for k, v in leaves.items()}
     size = max(1, min(int(chunk), n))

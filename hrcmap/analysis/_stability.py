@@ -165,6 +165,11 @@ def _rightmost_root(a1, a2, a3, a4):
     largest root of the resolvent m^3 + p m^2 + (p^2/4 - r) m - q^2/8 = 0. For q = 0 it is
     biquadratic. The rightmost root is then refined by Newton steps on the quartic.
     """
+    return _root_from_resolvent(a1, a2, a3, a4, _resolvent_root(a1, a2, a3, a4))
+
+
+def _scaled(a1, a2, a3, a4):
+    """The scale sigma, the scaled coefficients and the depressed quartic's p, q, r."""
     # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
     # thresholds below are relative and nothing under- or overflows.
     sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
@@ -178,7 +183,22 @@ def _rightmost_root(a1, a2, a3, a4):
     p = b - 3.0 * a * a / 8.0
     q = c - a * b / 2.0 + a**3 / 8.0
     r = d - a * c / 4.0 + a * a * b / 16.0 - 3.0 * a**4 / 256.0
-    m = jnp.maximum(_cubic_max_root(p, p * p / 4.0 - r, -q * q / 8.0), 0.0)
+    return sig, a, b, c, d, p, q, r
+
+
+def _resolvent_root(a1, a2, a3, a4):
+    """m of :func:`_rightmost_root`: the resolvent cubic's largest root, clipped at 0.
+
+    Its own function (and, in the batch kernel, its own loop): XLA otherwise recomputes
+    its cosine and cube roots in each of the some ten loops that read m.
+    """
+    _, _, _, _, _, p, q, r = _scaled(a1, a2, a3, a4)
+    return jnp.maximum(_cubic_max_root(p, p * p / 4.0 - r, -q * q / 8.0), 0.0)
+
+
+def _root_from_resolvent(a1, a2, a3, a4, m):
+    """:func:`_rightmost_root` from its resolvent root `m` (:func:`_resolvent_root`)."""
+    sig, a, b, c, d, p, q, r = _scaled(a1, a2, a3, a4)
     w = jnp.sqrt(2.0 * m)
     # Below this the resolvent root is rounding noise: treat q as 0 (Newton fixes it up).
     tiny = w <= 1e-6
@@ -366,22 +386,32 @@ def analyze_point(p: CoupledParams, environment: str = "none", abscissa: bool = 
 
 
 def _abscissa_and_instability(stable, a1, a2, a3, a4) -> dict:
-    # One root for both outputs: without the barrier XLA recomputes its last Newton step
-    # in each output's loop.
-    root = jax.lax.optimization_barrier(_rightmost_root(a1, a2, a3, a4))
+    root = _rightmost_root(a1, a2, a3, a4)
     return {"spectral_abscissa": root.real,
             "instability": _instability(stable, root, a1, a2, a3, a4)}
 
 
-#: Points per tile of the batch kernel: the root finder's some thirty intermediate arrays
-#: of a tile stay in cache (untiled, each a chunk long, they went through memory: 1.4x).
+#: Points per tile of the batch kernel's root finder (lax.map over tiles): a tile's
+#: intermediate arrays stay in cache, where a chunk's went through memory.
 _TILE = 8192
 
 
-def _root_point(p, environment):
-    s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
-    a1, a2, a3, a4 = char_poly(s11, s12, s21, s22, d1, d2)
-    return _abscissa_and_instability(hurwitz(a1, a2, a3, a4)[0], a1, a2, a3, a4)
+def _coefficients(p, environment):
+    return char_poly(*stiffness_damping(p, environment))
+
+
+def _stage_resolvent(p, environment):
+    return _resolvent_root(*_coefficients(p, environment))
+
+
+def _stage_root(p, environment, m):
+    return _root_from_resolvent(*_coefficients(p, environment), m)
+
+
+def _stage_outputs(p, environment, root):
+    a1, a2, a3, a4 = _coefficients(p, environment)
+    return {"spectral_abscissa": root.real,
+            "instability": _instability(hurwitz(a1, a2, a3, a4)[0], root, a1, a2, a3, a4)}
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
@@ -394,15 +424,27 @@ def _analyze_jit(p, environment, abscissa, batched, size):
         p, environment, abscissa and size <= _TILE)
     if not abscissa or size <= _TILE:
         return out
-    # The root by tiles (lax.map): a tile's some thirty intermediate arrays stay in cache,
-    # where a chunk's went through memory. Only the root: tiling the cheap variables
-    # changes XLA's fusion of them, hence their last bits (x_R_eq, Delta3).
+    # The root in three loops over tiles, each with one output (m, the complex root, the
+    # two variables): XLA fuses a one-output loop body into one pass, where in one
+    # function it splits the root finder into some thirty loops and recomputes the
+    # costly values (the resolvent's cosine: 9 times) in each loop that reads them.
+    # Only the root: tiling the cheap variables changes XLA's fusion of them, hence
+    # their last bits (x_R_eq, Delta3). The values are those of _abscissa_and_instability.
     tiles = -(-size // _TILE)
     pad = tiles * _TILE - size
     # Edge padding: the padded points are real points (no NaN paths), then dropped.
     xs = {k: jnp.pad(leaves[k], (0, pad), mode="edge").reshape(tiles, _TILE) for k in batched}
-    roots = jax.lax.map(lambda t: jax.vmap(_root_point, in_axes=(axes, None), axis_size=_TILE)(
-        CoupledParams(**(leaves | t)), environment), xs)
+
+    def stage(fn, *carry):
+        def body(t):
+            q = CoupledParams(**(leaves | t[0]))
+            return jax.vmap(fn, in_axes=(axes, None) + (0,) * len(carry), axis_size=_TILE)(
+                q, environment, *t[1:])
+        return jax.lax.map(body, (xs, *carry))
+
+    m = stage(_stage_resolvent)
+    root = stage(_stage_root, m)
+    roots = stage(_stage_outputs, root)
     return out | {k: v.reshape(tiles * _TILE)[:size] for k, v in roots.items()}
 
 

@@ -291,3 +291,26 @@ def test_sweep_stores_instability_as_int8_with_the_analysis_values(tmp_path):
     assert {1, 2} <= set(np.unique(ref))
     assert "criterion" in ds["boundary"].attrs["description"]
     assert "flutter" not in ds["boundary"].attrs["description"]
+
+
+@pytest.mark.parametrize("environment", ["none", "spring"])
+def test_tiled_root_kernel_equals_the_untiled_one_and_numpy(environment):
+    # Kernels of more than _TILE points find the root by tiles (padded at the end): the
+    # same bits as kernels of at most _TILE points, and the numpy eigenvalues' abscissa.
+    # (Only the root's variables: XLA's code for the cheap ones depends on the kernel's
+    # size, and with it their last bits, tiles or not.)
+    from hrcmap.analysis._stability import _TILE
+
+    n = 2 * _TILE + 77
+    vals = random_points(n, seed=11)
+    if environment == "spring":
+        vals.update(K_RE=np.linspace(0, 500, n), D_RE=np.linspace(0, 10, n))
+    p = CoupledParams.create(**vals)
+    tiled = analyze(p, environment=environment)
+    small = analyze(p, environment=environment, chunk=_TILE // 2)
+    assert np.array_equal(tiled["spectral_abscissa"], small["spectral_abscissa"])
+    assert np.array_equal(tiled["instability"], small["instability"])
+    assert {0, 1} <= set(np.unique(tiled["instability"]).tolist())
+    idx = np.arange(0, n, 41)
+    ref = np.array([eig_abscissa(point(vals, i), environment) for i in idx])
+    assert_allclose(tiled["spectral_abscissa"][idx], ref, rtol=1e-8, atol=1e-9)

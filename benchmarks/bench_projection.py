@@ -46,29 +46,12 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+from bench_core import _GRID  # the same Fig. 4 grid as bench_core
 
 from hrcmap.sweeps import parse_config, plan_chunks, run_sweep
 from hrcmap.sweeps._run import _chunk_inputs, _loopback_cluster
 from hrcmap.sweeps._runs import MARKERS, STORE, chunk_record, write_marker
 from hrcmap.sweeps._zarr import write_chunk
-
-_MODEL = """
-[model]
-K_Hp = 10.0
-K_Hd = 50.0
-K_Hf = 10.0
-K_HR = 30.0
-K_Rd = 10.0
-x_Hr = 0.1
-[sweep.K_Rp]
-start = 0.0
-stop = 10.0
-num = {a}
-[sweep.K_Rf]
-start = -5.0
-stop = 10.0
-num = {b}
-"""
 
 #: name -> (extra TOML, the two chunk sizes measured, (a, b) grid shape).
 WORKLOADS = {
@@ -102,7 +85,7 @@ def measure_chunks(name: str, chunk_points: int, reps: int, tmp: Path) -> dict:
     """Best (least) compute and write seconds of `reps` chunks of `chunk_points` points:
     on a shared machine the least is the closest to an uncontended core."""
     extra, _, (a, b) = WORKLOADS[name]
-    cfg = parse_config(tomllib.loads(_MODEL.format(a=a, b=b) + extra))
+    cfg = parse_config(tomllib.loads(_GRID.format(a=a, b=b, sim="") + extra))
     run = tmp / f"{name}-{chunk_points}"
     # Creates the store and computes chunk 0: the kernel compiles there, not below.
     run_sweep(cfg, run, chunk_points=chunk_points, max_chunks=1, progress=False,

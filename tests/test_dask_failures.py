@@ -102,14 +102,7 @@ def test_worker_killed_mid_sweep_gives_the_same_store(tmp_path):
         xr.testing.assert_identical(open_run(out).load(), open_run(local).load())
         assert run("check", out).exit_code == 0
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+        stop(procs)
 
 
 def chunk_files(run_dir: Path) -> dict[str, str]:

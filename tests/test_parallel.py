@@ -167,6 +167,9 @@ _PROBE = textwrap.dedent("""
             raise OSError(errno.ENOSPC, "No space left on device", str(run_dir))
         if MODE == "die" and cid == 3:
             os._exit(3)  # a worker killed mid-run
+        if MODE == "pause" and cid == 1:  # the test interrupts the run meanwhile
+            (LOG / f"hang-{cid}").write_text(str(os.getpid()))
+            time.sleep(600)
         if MODE == "hang" and cid < 2:  # the test kills the parent meanwhile
             (LOG / f"hang-{cid}").write_text(str(os.getpid()))
             time.sleep(600)
@@ -189,7 +192,7 @@ def jax_cache(tmp_path_factory):
     return tmp_path_factory.mktemp("jax-cache")
 
 
-def cli_process(out, log, jax_cache, *extra, mode="", wait=True):
+def cli_process(out, log, jax_cache, *extra, mode="", wait=True, session=False):
     log.mkdir(exist_ok=True)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
@@ -197,8 +200,8 @@ def cli_process(out, log, jax_cache, *extra, mode="", wait=True):
     cmd = [sys.executable, "-c", _PROBE, "sweep", "--example", "zhao2023-fig4", "--out",
            str(out), "--quiet", *SMALL, *map(str, extra)]
     if not wait:
-        return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=session)
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -296,3 +299,33 @@ def test_resumed_old_run_keeps_its_codec(reference, tmp_path, monkeypatch):
     assert all(c == ["bytes", "zstd"] for c in codecs(part).values())
     assert chunk_files(part) == chunk_files(whole)
     xr.testing.assert_identical(open_run(part).load(), open_run(reference).load())
+
+
+def test_ctrl_c_stops_at_once_says_one_line_and_resume_completes(reference, tmp_path,
+                                                                 jax_cache):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) while a worker is
+    inside a long chunk: the run stops at once, with one line and exit code 130; the chunks
+    finished before it are kept, the one cut short has no marker, and --resume computes
+    only what is missing, giving the store of an uninterrupted run."""
+    out, log = tmp_path / "run", tmp_path / "log"
+    proc = cli_process(out, log, jax_cache, "--workers", 2, mode="pause", wait=False,
+                       session=True)
+    deadline = time.monotonic() + 300
+    while not ((log / "hang-1").exists() and (out / "chunks" / "0.done").exists()):
+        assert time.monotonic() < deadline and proc.poll() is None, "chunks never ran"
+        time.sleep(0.05)
+    paused = int((log / "hang-1").read_text())
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)  # not the paused chunk's 600 s
+    lines = [ln for ln in (stdout + stderr).splitlines() if ln.strip()]
+    assert proc.returncode == 130, stdout + stderr
+    assert lines == ["error: interrupted: the chunks finished so far are kept; rerun it with "
+                     "--resume to finish"], stdout + stderr
+    assert not Path(f"/proc/{paused}").exists()  # the worker went with the run
+    done = {int(p.name.split(".")[0]) for p in (out / "chunks").glob("*.done")}
+    assert 0 in done and 1 not in done
+    res = cli_process(out, log, jax_cache, "--workers", 2, "--resume")
+    assert res.returncode == 0, res.stdout + res.stderr
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["complete"] and man["last_session"]["chunks"] == 6 - len(done)
+    assert chunk_files(out) == chunk_files(reference)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import sys
 
 import click
 
@@ -74,6 +73,14 @@ class _Group(click.Group):
                 raise
             click.echo(_usage_line(exc), err=True)
             ctx.exit(2)
+        except KeyboardInterrupt:
+            # Ctrl-C: click would print "Aborted!" (exit 1). A sweep lets its running
+            # chunks finish and keeps every finished one (their markers are written after
+            # their files), so one line says how to go on; 130 is the shell's SIGINT code.
+            hint = ("the chunks finished so far are kept; rerun it with --resume to finish"
+                    if ctx.invoked_subcommand == "sweep" else "rerun it to finish")
+            click.echo(f"error: interrupted: {hint}", err=True)
+            ctx.exit(130)
 
 
 @click.group(cls=_Group)
@@ -112,8 +119,4 @@ def main(argv=None):
     - `argv`: the arguments (default: ``sys.argv[1:]``).
     """
     _compilation_cache()
-    try:
-        cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)
-    except KeyboardInterrupt:  # pragma: no cover - interactive
-        click.echo("interrupted; rerun with --resume to finish", err=True)
-        sys.exit(130)
+    cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)

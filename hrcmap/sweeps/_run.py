@@ -659,8 +659,26 @@ def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
     except BrokenProcessPool:
         raise RunError("--workers", f"a worker process died during the run ({out}); rerun "
                                     "with --resume to compute the chunks it left") from None
+    except KeyboardInterrupt:
+        _kill_workers(pool)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _kill_workers(pool) -> None:
+    """Ctrl-C stops the run at once rather than after the running chunks (a simulated
+    chunk can take minutes): a chunk cut short has no marker, so ``--resume`` recomputes
+    it, as after a SIGKILL. ``kill_workers`` is Python >= 3.14's; before it, the pool's
+    process table."""
+    kill = getattr(pool, "kill_workers", None)
+    if kill is not None:
+        kill()
+        return
+    procs = getattr(pool, "_processes", None) or {}
+    for proc in list(procs.values()):
+        with contextlib.suppress(Exception):
+            proc.kill()
 
 
 def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:

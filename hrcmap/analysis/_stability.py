@@ -470,8 +470,10 @@ def analyze(p: CoupledParams, environment: str = "none",
     n = int(np.prod(shape))
     # A broadcast view of one value (stride 0, as sweeps pass fixed parameters) is constant
     # without a pass over it (np.ptp over 15 of them was ~10% of a chunk's analysis).
+    # `ptp != 0`: a NaN among the values (CoupledParams built without create's
+    # checks) makes the leaf varying, so no point silently takes another point's value.
     varying = {k for k, v in leaves.items()
-               if v.size > 1 and any(v.strides) and np.ptp(v) > 0}
+               if v.size > 1 and any(v.strides) and np.ptp(v) != 0}
     flat = {k: (np.broadcast_to(v, shape).reshape(n) if k in varying else v.reshape(-1)[0])
             for k, v in leaves.items()}
     size = max(1, min(int(chunk), n))

@@ -17,6 +17,8 @@ analysis-only and simulated sweeps (against one worker pinned to one CPU, and ag
 free worker; CPU seconds of the process and its workers), Zarr write throughput by codec
 and chunk size, and the kernels beside the figures the issue quotes (and diffrax, where
 installed); each beside the figures measured before (:data:`BEFORE13`).
+``--only workers``: the same speed-up on sweeps large enough for the compute to
+outweigh each worker's start-up (8e6 analysis points; 65536 points x 5000 steps).
 """
 
 from __future__ import annotations
@@ -489,6 +491,58 @@ def bench_scale(quick: bool, kernels: dict | None):
     return res
 
 
+
+def bench_workers(quick: bool):
+    """--workers speed-up on sweeps whose compute outweighs the workers' start-up.
+
+    Each forked worker pays a fixed cost before its first chunk (JAX traces and lowers the
+    kernels, ~0.3-0.6 s here, and reads them from the compilation cache), on top of the
+    parent's start-up; on the scale section's sweeps (1e6-4e6 analysis points, 32768
+    simulated points of 2 s) that cost is as large as the compute. Here: an analysis-only
+    map of 8e6 points and a simulated map of 65536 points x 5000 steps, each as one worker
+    pinned to one CPU (what a second core is measured against) and as `cores` workers,
+    alternated, best of 2; the executor's own wall time (manifest) and the whole process.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    one = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    res = {"cores": cores, "load_before": os.getloadavg(),
+           "machine_parallelism": [_machine_parallelism(cores)]}
+    side = 1414 if quick else 2828
+    a, b, dur = (128, 128, 2.0) if quick else (256, 256, 5.0)
+    cases = {"analysis": (_GRID.format(a=side, b=side, sim=""), side * side, []),
+             "simulated": (_GRID.format(a=a, b=b, sim=f"[simulate]\nduration = {dur}\n"
+                                                     "dt = 0.001\n"), a * b,
+                           ["--chunk-points", str(a * b // 8)])}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, (toml, points, extra) in cases.items():
+            _sweep(tmp, name, toml, *extra)  # compile into the benchmark's cache
+            runs = {"w1_core": [], "wN": []}
+            for _ in range(2):
+                runs["w1_core"].append(_sweep(tmp, name, toml, "--workers", 1, *extra,
+                                              cpu=one))
+                runs["wN"].append(_sweep(tmp, name, toml, "--workers", cores, *extra))
+            res[name] = {"points": points,
+                         **{k: {"whole_s": min(r[0] for r in rs),
+                                "inner_s": min(r[1] for r in rs)} for k, rs in runs.items()}}
+    res["machine_parallelism"].append(_machine_parallelism(cores))
+    res["load_after"] = os.getloadavg()
+    return res
+
+
+def print_workers(r):
+    print("workers: %d cores, load average %.1f before, %.1f after; machine parallelism "
+          "(%d CPU loops against one) %s"
+          % (r["cores"], r["load_before"][0], r["load_after"][0], r["cores"],
+             " and ".join("%.2f" % x for x in r["machine_parallelism"])))
+    for name in ("analysis", "simulated"):
+        x = r[name]
+        one, many = x["w1_core"], x["wN"]
+        print("  %s, %.3g points: executor %.2f s on 1 worker on 1 core, %.2f s on %d workers: "
+              "speed-up %.2fx (target 1.8x); whole process %.2f s vs %.2f s (%.2fx)"
+              % (name, x["points"], one["inner_s"], many["inner_s"], r["cores"],
+                 one["inner_s"] / many["inner_s"], one["whole_s"], many["whole_s"],
+                 one["whole_s"] / many["whole_s"]))
+
 def print_scale(r):
     q = ISSUE13
     print("scale: %d cores, load average %.1f before, %.1f after (1 min)"
@@ -667,9 +721,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", help="also write the figures to this file")
-    ap.add_argument("--only", choices=["all", "core", "scale", "kernels"], default="all",
+    ap.add_argument("--only", choices=["all", "core", "scale", "kernels", "workers"],
+                    default="all",
                     help="core: the figures above; scale: issue 13's (start-up, workers, Zarr); "
-                         "kernels: issue 13's per-core kernel figures only")
+                         "kernels: issue 13's per-core kernel figures only; workers: the "
+                         "--workers speed-up on larger sweeps")
     ap.add_argument("--kernel-worker", help=argparse.SUPPRESS)  # POINTS,STEPS: bench_kernels
     args = ap.parse_args()
     q = args.quick
@@ -678,6 +734,9 @@ def main():
         return
     if args.only == "kernels":
         print_kernels(bench_kernels(q), _diffrax())
+        return
+    if args.only == "workers":
+        print_workers(bench_workers(q))
         return
     if args.only == "scale":
         res = {"scale": bench_scale(q, bench_kernels(q))}

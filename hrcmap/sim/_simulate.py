@@ -120,10 +120,17 @@ def _zoh_rows(M, dt, order=12, max_squarings=60):
     def smul(c, X):
         return [[c * x for x in row] for row in X]
 
-    aA, aB = smul(1.0 / order, As), smul(1.0 / order, Bs)
-    for k in range(order - 1, 0, -1):  # Horner: acc <- (Ms / k)(I + acc), top rows only
+    def horner(i, acc):  # acc <- (Ms / k)(I + acc), top rows only, k = order - 1 .. 1
+        aA, aB = acc
+        k = (order - 1 - i).astype(h.dtype)
         aB = smul(1.0 / k, add(_mm(As, aB), Bs, times_N(Bs, h / (k + 1))))
         aA = smul(1.0 / k, add(As, _mm(As, aA)))
+        return aA, aB
+
+    # A loop, not unrolled: the same arithmetic, but traced and compiled once instead of
+    # eleven times (unrolled, tracing it was most of a simulated sweep's first chunk).
+    aA, aB = jax.lax.fori_loop(0, order - 1, horner,
+                               (smul(1.0 / order, As), smul(1.0 / order, Bs)))
 
     def body(carry):  # (I + E)^2 - I = 2E + E^2 by blocks, E_NN = hh N
         i, EA, EB, hh = carry

@@ -116,6 +116,27 @@ def assert_same_run(fs, url: str, reference: Path):
     assert len(markers) == N_CHUNKS
 
 
+def explore_serves(url: str) -> None:
+    """`hrcmap explore URL --port 0` reads the run (before it prints its address), serves
+    the page (HTTP 200) and stops on SIGTERM with exit code 0."""
+    import urllib.request
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    proc = subprocess.Popen([sys.executable, "-m", "hrcmap.cli", "explore", url, "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith(f"serving {url} at http://127.0.0.1:"), (
+            line, proc.stderr.read() if proc.poll() is not None else "")
+        page = line.split(" at ")[1].split()[0]
+        with urllib.request.urlopen(page, timeout=60) as resp:
+            assert resp.status == 200 and b"bokeh" in resp.read().lower()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in err, err
+
 def test_sweep_and_every_reader_on_s3(s3, config, reference, tmp_path):
     url = f"s3://{BUCKET}/whole"
     res = cli_run("sweep", config, "--out", url, "--quiet", *CHUNK)
@@ -136,6 +157,11 @@ def test_sweep_and_every_reader_on_s3(s3, config, reference, tmp_path):
     assert res.exit_code == 0 and f"wrote {url}/report.html" in res.output, res.output
     html = s3.cat_file(f"{BUCKET}/whole/report.html").decode()
     assert "<html" in html.lower() and "K_Rp" in html
+    # compare: the run on S3 against the local one (the same values: nothing differs)
+    res = cli_run("compare", url, reference, "--out", tmp_path / "cmp")
+    assert res.exit_code == 0 and res.output.startswith("0 of 176 points differ"), res.output
+    assert json.loads((tmp_path / "cmp" / "summary.json").read_text())["run_a"] == url
+    explore_serves(url)
 
     # certify RUN_DIR adds its variables and leaves the sweep's objects byte-identical.
     res = cli_run("certify", url, "--quiet")
@@ -305,7 +331,9 @@ def test_missing_s3fs_names_the_extra(monkeypatch, config):
 
 @pytest.mark.parametrize("cmd", [["check"], ["plot", "_", "stable", "--out", "x.png"],
                                  ["export", "_", "--out", "x.csv"], ["report"],
-                                 ["certify"], ["validate", "_", "--out", "v", "--no-render"]])
+                                 ["certify"], ["validate", "_", "--out", "v", "--no-render"],
+                                 ["compare", "_", "_", "--out", "v"],
+                                 ["explore", "_", "--port", "0"]])
 def test_missing_s3_run_is_one_line(s3, cmd, tmp_path):
     args = [f"s3://{BUCKET}/missing" if a == "_" else a for a in cmd]
     if len(args) == 1:

@@ -25,6 +25,7 @@ import click
 import numpy as np
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command", "compare_runs"]
 
@@ -181,7 +182,8 @@ def compare_runs(run_a, run_b, out) -> dict:
     moved = pd.DataFrame(_boundary_rows(ds_a, ds_b, dims))
     shifts = moved["shift"].to_numpy(float) if len(moved) else np.array([])
     fin = shifts[np.isfinite(shifts)]
-    label_a, label_b = Path(run_a).name or name_a, Path(run_b).name or name_b
+    # A run's folder name (a URL's last part too) labels its map.
+    label_a, label_b = (Path(str(run_a)).name or name_a), (Path(str(run_b)).name or name_b)
     fig = _figure(ds_a, ds_b, dims, label_a, label_b)
     out.mkdir(parents=True, exist_ok=True)
     files = {"map": out / "compare.png", "table": out / "compare.csv",
@@ -205,8 +207,8 @@ def compare_runs(run_a, run_b, out) -> dict:
 
 
 @click.command("compare")
-@click.argument("run_a", type=click.Path(path_type=Path))
-@click.argument("run_b", type=click.Path(path_type=Path))
+@click.argument("run_a", type=RunPath())
+@click.argument("run_b", type=RunPath())
 @click.option("--out", required=True, type=click.Path(path_type=Path),
               help="folder for compare.png, compare.csv, boundary.csv, summary.json")
 def command(run_a, run_b, out):

@@ -7,12 +7,13 @@ from pathlib import Path
 import click
 
 from .._errors import InputError
+from ._runpath import RunPath
 
 __all__ = ["command"]
 
 
 @click.command("explore")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=RunPath())
 @click.option("--port", default=8050, show_default=True, type=click.IntRange(0, 65535),
               help="TCP port to listen on (0: any free one; the URL is printed)")
 @click.option("--host", default="127.0.0.1", show_default=True,
@@ -30,7 +31,8 @@ def command(run_dir, port, host):
     from ..sweeps import Run
     from ..sweeps._runs import run_lock
 
-    if not run_dir.is_dir():
+    # A URL (object storage) is checked by Run.open below, with the other readers' message.
+    if isinstance(run_dir, Path) and not run_dir.is_dir():
         raise InputError("RUN_DIR", f"{run_dir} is not a folder holding an hrcmap run")
     check_address(host, port)  # a busy port or a foreign host: before the run is loaded
     with run_lock(run_dir, exclusive=False, create=False):

@@ -162,6 +162,16 @@ def test_sweep_and_every_reader_on_s3(s3, config, reference, tmp_path):
     assert res.exit_code == 0 and res.output.startswith("0 of 176 points differ"), res.output
     assert json.loads((tmp_path / "cmp" / "summary.json").read_text())["run_a"] == url
     explore_serves(url)
+    # validate: a swept point of the S3 run on the MuJoCo UR5; the record's analysis is the
+    # run's stored one at that point (read from S3)
+    val = tmp_path / "val"
+    res = cli_run("validate", url, "--points", "K_Rp=5,K_Rf=5", "--rate", "500",
+                  "--no-render", "--out", val)
+    assert res.exit_code == 0, res.output
+    (rec,) = json.loads((val / "validation.json").read_text())
+    stored = open_run(reference).sel(K_Rp=5.0, K_Rf=5.0).load()
+    assert rec["reduced"]["spectral_abscissa"] == float(stored["spectral_abscissa"])
+    assert rec["reduced"]["stable"] == bool(stored["stable"]) and "mujoco" in rec
 
     # certify RUN_DIR adds its variables and leaves the sweep's objects byte-identical.
     res = cli_run("certify", url, "--quiet")

@@ -205,6 +205,30 @@ def test_vmap_batch_equals_point_by_point():
             assert_allclose(batch[k][i], single[k], rtol=1e-13, atol=1e-15, err_msg=k)
 
 
+
+@pytest.mark.parametrize("integrator", ["exact", "rk4"])
+def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
+    """A chunk of several tiles (_simulate.TILE points each, run one after another) gives
+    the bits of the same chunk as one batch, trajectories and divergence included."""
+    from hrcmap.sim import _simulate
+
+    tile = 64
+    vals = random_points(3 * tile, seed=31)
+    vals["K_Rf"][::7] = -40.0  # some points diverge
+    p = CoupledParams.create(**vals)
+    kw = dict(duration=0.5, dt=1e-3, integrator=integrator, trajectory=True, decimate=10)
+    runs = []
+    for size in (tile, 10**9):  # tiled, then the whole chunk at once
+        monkeypatch.setattr(_simulate, "TILE", size)
+        _simulate._batch_kernel.cache_clear()  # a new jit, traced with this TILE
+        runs.append(simulate(p, **kw))
+    _simulate._batch_kernel.cache_clear()
+    (out_t, traj_t), (out_w, traj_w) = runs
+    assert out_t["diverged"].any() and not out_t["diverged"].all()
+    for a, b in ((out_t, out_w), (traj_t, traj_w)):
+        for k in b:
+            assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+
 def test_shared_leaves_as_scalars_equal_point_by_point():
     """Leaves shared by every point (scalars, stride-0 broadcast views) reach the kernel as
     scalars, the others per point: a mixed batch, padded chunks, per-point switching rules

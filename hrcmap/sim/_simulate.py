@@ -18,7 +18,8 @@ A state component beyond ``diverge_bound`` or non-finite marks the point ``diver
 state is frozen from then on, so nothing overflows; that is a result, never an error.
 
 Speed (issue 13): one kernel per batch, compiled with XLA's classic CPU loop emitter, one
-step per loop iteration, and the leaves shared by every point held as scalars. Results are
+step per loop iteration, the leaves shared by every point held as scalars, and the batch
+run in tiles of :data:`TILE` points (their state stays in cache). Results are
 float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
 them together, so the last bits (about 1e-15 relative) can change with the JAX version or
 with a leaf passed per point rather than shared.
@@ -317,8 +318,32 @@ def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt,
     # varies (two gains in a K_Rp x K_Rf map instead of some thirty arrays).
     axes = [type(tree)(**{k: 0 if pre + k in varying else None for k in tree.as_dict()})
             for pre, tree in (("p.", p), ("r.", rules))]
-    out, traj = jax.vmap(fn, in_axes=(*axes, 0))(p, rules, X0)
+    batch = jax.vmap(fn, in_axes=(*axes, 0))
+    n = X0.shape[0]
+    if n <= TILE or n % TILE:
+        out, traj = batch(p, rules, X0)
+    else:
+        # Tiles of TILE points, one after another, each through the whole time loop: the
+        # state and the step's temporaries stay in cache (per point the same arithmetic).
+        def split(tree, pre):  # the varying leaves, as (tiles, TILE)
+            return {k: v.reshape((n // TILE, TILE)) for k, v in tree.as_dict().items()
+                    if pre + k in varying}
+
+        def tile(args):
+            pk, rk, x = args
+            return batch(type(p)(**{**p.as_dict(), **pk}),
+                         type(rules)(**{**rules.as_dict(), **rk}), x)
+
+        out, traj = jax.lax.map(tile, (split(p, "p."), split(rules, "r."),
+                                       X0.reshape((n // TILE, TILE) + X0.shape[1:])))
+        out, traj = jax.tree_util.tree_map(lambda v: v.reshape((n,) + v.shape[2:]), (out, traj))
     return (out, traj) if trajectory else (out, None)
+
+
+#: Points per tile inside one kernel call (:func:`_simulate_batch_impl`): measured on
+#: the 2-core machine, 2048-point tiles ran the exact map ~1.15x and RK4 ~1.4x faster per
+#: core than 16384 points at once.
+TILE = 2048
 
 
 @functools.cache

@@ -382,3 +382,109 @@ def test_chunks_spread_over_several_cpu_devices(tmp_path):
     st_ = two["stable"]
     x = np.linalg.solve(A[st_], -b[st_][..., None])[..., 0]
     np.testing.assert_allclose(two["x_eq"][st_], x, rtol=1e-9, atol=1e-12)
+
+
+# ------------------------------------------------------------------ fraction-free Routh test
+
+
+def _exact_hurwitz(c):
+    """Routh-Hurwitz on the exact rationals of the float coefficients (the oracle)."""
+    from fractions import Fraction
+
+    c = [Fraction(float(x)) for x in c]
+    n = len(c) - 1
+    L = n // 2 + 1
+    r0 = [c[i] if i <= n else Fraction(0) for i in range(0, 2 * L, 2)]
+    r1 = [c[i] if i <= n else Fraction(0) for i in range(1, 2 * L, 2)]
+    if not (c[n] > 0 and r1[0] > 0):
+        return False
+    for _ in range(1, n - 1):
+        q = r0[0] / r1[0]
+        r0, r1 = r1, [r0[j + 1] - q * r1[j + 1] for j in range(L - 1)] + [Fraction(0)]
+        if not r1[0] > 0:
+            return False
+    return True
+
+
+def _sign_test(C):
+    import hrcmap.analysis._linear as lin
+
+    with jax.enable_x64(True):
+        f = jax.jit(lambda C: lin._hurwitz_sign(list(C))[0])
+        return np.asarray(f(jnp.asarray(C.T)))
+
+
+@pytest.mark.parametrize("n", [3, 6, 12])
+def test_fraction_free_sign_test_against_exact_routh(n):
+    """The bisection's sign test (fraction-free rows, renormalised by powers of two)
+    against the Routh array in exact rational arithmetic: equal on polynomials from
+    random roots (stable and unstable, pairs included) whose margins are not tiny."""
+    rng = np.random.default_rng(n)
+    C, margin = [], []
+    for _ in range(300):
+        k = int(rng.integers(0, n // 2 + 1))
+        re = rng.uniform(-2, -0.05, n - k)
+        zs = [complex(a, b) for a, b in zip(rng.uniform(-2, -0.05, k), rng.uniform(0.1, 3, k),
+                                            strict=True)]
+        roots = np.concatenate([re, zs, np.conj(zs)])[:n]
+        if rng.uniform() < 0.5:  # unstable: one real root or pair moved right
+            roots = np.where(roots.real == roots.real.max(), roots + 1.5, roots)
+        C.append(np.real(np.poly(roots)))
+        margin.append(np.abs(roots.real).min())
+    C, margin = np.array(C), np.array(margin)
+    ok = _sign_test(C)
+    clear = margin > 1e-3
+    want = np.array([_exact_hurwitz(c) for c in C])
+    assert 0.1 < want.mean() < 0.9
+    np.testing.assert_array_equal(ok[clear], want[clear])
+
+
+@pytest.mark.parametrize("n", [3, 6, 12])
+def test_fraction_free_sign_test_over_and_underflow_only_say_not_hurwitz(n):
+    """Coefficients over 600 decades (rows whose products leave the float range): the
+    test never says Hurwitz where the exact Routh array says not. At n = 3 the cubics
+    x^3 + a x^2 + b x + c are Hurwitz (a b > c) while a b overflows, or underflows to a
+    subnormal: there it says "not Hurwitz" (the over/underflow path is exercised)."""
+    rng = np.random.default_rng(100 + n)
+    if n == 3:
+        la = rng.uniform(100, 300, 200)  # log10 a; log10(a b) in 310 .. 400
+        over = np.stack([np.ones(200), 10.0 ** la, 10.0 ** (rng.uniform(310, 400, 200) - la),
+                         10.0 ** rng.uniform(-300, 300, 200)], 1)
+        la = rng.uniform(-160, -150, 200)  # a b below the smallest normal, above c
+        under = np.stack([np.ones(200), 10.0 ** la, 10.0 ** (rng.uniform(-318, -309, 200) - la),
+                          np.full(200, 1e-320)], 1)
+        C = np.vstack([over, under])
+    else:
+        # positive coefficients (the necessary condition), spread from 1e-300 to 1e300,
+        # and Hurwitz polynomials from real roots spread over 1e-45 .. 1e45
+        C = np.vstack([
+            np.hstack([np.ones((200, 1)), 10.0 ** rng.uniform(-300, 300, (200, n))]),
+            [np.real(np.poly(-(10.0 ** rng.uniform(-45, 45, n)))) for _ in range(200)]])
+    assert np.isfinite(C).all()
+    ok = _sign_test(C)
+    want = np.array([_exact_hurwitz(c) for c in C])
+    assert not (ok & ~want).any()
+    if n == 3:
+        assert want.all() and not ok.any()
+    else:
+        assert ok.any() and want[200:].all()
+
+
+def test_non_finite_points_are_masked_in_the_kernel():
+    """Non-finite A or b (masked inside the kernel, in a chunk of several blocks): those
+    points undefined, every other point as in a run without them."""
+    A = _random(4, 3000, 7)
+    b = np.random.default_rng(7).standard_normal((3000, 4))
+    A2, b2 = A.copy(), b.copy()
+    A2[5, 1, 2], A2[1500, 0, 0], b2[2999, 3] = np.nan, np.inf, -np.inf
+    bad = np.zeros(3000, bool)
+    bad[[5, 1500, 2999]] = True
+    r, r2 = linear_analysis(A, b, chunk=2048), linear_analysis(A2, b2, chunk=2048)
+    for k, v in r2.items():
+        if v.dtype == bool:
+            assert not v[bad].any(), k
+        elif k == "crossing":
+            assert (v[bad] == -1).all()
+        else:
+            assert np.isnan(v[bad]).all(), k
+        np.testing.assert_array_equal(v[~bad], r[k][~bad], err_msg=k)

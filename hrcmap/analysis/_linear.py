@@ -23,7 +23,7 @@ blocks of 1024 points that stay in cache), which XLA fuses into a few loops; bat
    (Delta_k the Hurwitz determinants), with a running bound s_k of the size of the terms
    each pivot is computed from (first order, from a_bar). Hurwitz iff r_1..r_(n-1) > 0
    and a_n > 0 (Routh-Hurwitz; Delta_n = a_n Delta_(n-1)).
-5. **Spectral abscissa** by bisection on alpha with the same Routh sign test on the
+5. **Spectral abscissa** by bisection on alpha with a Routh sign test on the
    shifted polynomial p(lambda + alpha) (Hurwitz iff alpha > max Re lambda: a bracket
    that is guaranteed, from lo = -a_1/n, the mean real part, to a Gershgorin bound of H),
    then complex Newton steps on p from the bracket's midpoint; a complex start
@@ -35,10 +35,23 @@ blocks of 1024 points that stay in cache), which XLA fuses into a few loops; bat
    Routh test shows no root right of x + 1e-10 |z| (a near tie in the bracket can pull
    Newton to a root that is not the rightmost). Aberth-Ehrlich iterations on all n roots
    were measured too: about 4x slower at n = 6 for the same accuracy.
+   The sign test is fraction-free (row k+1 = r_k[0] row_(k-1) - r_(k-1)[0] row_k,
+   shifted: a positive multiple of the standard row while the pivots are positive, so
+   the same signs, without divisions), each row renormalised by the power of two of its
+   first entry; an over- or underflow there can only make it say "not Hurwitz", which
+   sends the point to numpy (``_hurwitz_sign``). Twelve bisection steps: with ten, 0.8 %
+   of random n = 6 points went to numpy (whose ``eigvals`` then cost more than the two
+   extra steps), with twelve 0.3 %.
    ``damping_ratio`` is -Re z / |z| of that dominant root z: in (0, 1) for a stable
    complex pair, 1 for a real negative root, -1 for a real positive one, NaN at z = 0.
 6. **Equilibrium** x_eq = -A^-1 b from the same Hessenberg form: Givens QR of H (no
    pivoting needed), back substitution, the reflectors applied back.
+
+**Fusion.** XLA's CPU backend makes no multi-output fusions: an elementwise value
+with several consumers is recomputed in each consumer's loop, with everything back to
+the last value in memory. The stages' results (Hessenberg steps, Routh pivots, Newton
+iterates, Givens rotations, the abscissa, the solution) are therefore put in memory
+(``_keep``), and the bisection carries (lo, width) so that its test has one consumer.
 
 **Compiled size.** Up to :data:`UNROLL_MAX` = 8 states the loops over columns, Givens
 rotations and Newton steps are unrolled at trace time (the fastest code); above it they
@@ -93,8 +106,9 @@ MIN_STATES, MAX_STATES = 2, 12
 #: Default relative tolerance of the boundary tests (module docstring).
 TOL = 1e-10
 CROSSING_STABLE, CROSSING_REAL, CROSSING_COMPLEX, CROSSING_UNDEFINED = 0, 1, 2, -1
-#: Bisection steps of the abscissa bracket and Newton steps after it (bench_linear.py).
-BISECTION_STEPS, NEWTON_STEPS = 10, 6
+#: Bisection steps of the abscissa bracket and Newton steps after it (bench_linear.py;
+#: module docstring, step 5).
+BISECTION_STEPS, NEWTON_STEPS = 12, 6
 
 LINEAR_ANALYSIS_VARIABLES = {
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz, to tol)"),
@@ -141,8 +155,47 @@ def _hessenberg(H):
         H = H.at[k + 1:, k].set(jnp.where(live, col, x))
         u = beta * jnp.sum(H[:, k + 1:] * v[None], 1)
         H = H.at[:, k + 1:].add(-u[:, None] * v[None])
+        H, v, beta = _keep((H, v, beta))
         refl.append((v, beta))
     return H, refl
+
+
+def _entries(H):
+    """H (n, n, ...) as a list of lists of its entries (each an array over the points);
+    a list of lists is returned as it is."""
+    if isinstance(H, list):
+        return H
+    n = H.shape[0]
+    return [[H[i, j] for j in range(n)] for i in range(n)]
+
+
+def _keep(x):
+    """x (a pytree of arrays) materialised in memory, computed once.
+
+    XLA's CPU fusion has no multi-output fusions: a cheap elementwise value with several
+    consumers is recomputed inside each consumer's loop, with everything it depends on
+    back to the last value in memory. Unrolled code whose values feed many others (the
+    outputs all depend on the Hessenberg form, the solve's rows on each rotation) then
+    ran several times its arithmetic. A value that leaves a loop is in memory, so x goes
+    through a loop of one trip whose count XLA cannot see (``optimization_barrier`` is
+    no fusion barrier: it is removed before fusion). The cost: one pass over x."""
+    one = jax.lax.optimization_barrier(jnp.asarray(1, jnp.int32))
+
+    def body(i, s):
+        z = i.astype(jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)  # 0
+        return jax.tree.map(lambda a: a + z.astype(a.dtype) if a.dtype != jnp.bool_
+                            else a | (z != 0), s)
+
+    return jax.lax.fori_loop(jnp.asarray(0, jnp.int32), one, body, x)
+
+
+def _total(xs):
+    """Sum of a list of arrays, pairwise (elementwise adds that fuse, unlike a reduction
+    over a small leading axis)."""
+    xs = list(xs)
+    while len(xs) > 1:
+        xs = [xs[i] + xs[i + 1] if i + 1 < len(xs) else xs[i] for i in range(0, len(xs), 2)]
+    return xs[0]
 
 
 def _index_shape(n, H, axis):
@@ -193,31 +246,35 @@ def _hessenberg_loop(H):
 
 def _char_poly(H, absolute=False):
     """Coefficients [1, a_1, ..., a_n] of det(lambda I - H), H (n, n, ...) upper
-    Hessenberg, by La Budde's recursion (module docstring, step 3).
+    Hessenberg (an array or the list of lists of :func:`_hessenberg`), by La Budde's
+    recursion (module docstring, step 3).
 
     ``absolute=True`` runs the recursion on |H| with every sign +: coefficients a_bar_k
     bounding the terms summed in a_k (the cancellation scale of the tolerance).
 
-    Unrolled at every n: a loop form (p_k right-aligned in vectors of length n + 1, one
-    masked weighted sum per k) compiled faster at n = 12 but ran 40x slower."""
-    n = H.shape[0]
-    Hf = jnp.abs(H) if absolute else H
+    Unrolled at every n, on the entries: a loop form (p_k right-aligned in vectors of
+    length n + 1, one masked weighted sum per k) compiled faster at n = 12 but ran 40x
+    slower."""
+    h = _entries(H)
+    n = len(h)
+    if absolute:
+        h = [[jnp.abs(e) for e in row] for row in h]
     sg = 1.0 if absolute else -1.0
-    one = jnp.ones_like(H[0, 0])[None]
-    zero = jnp.zeros_like(one)
-    P = [one]  # P[k]: coefficients of p_k, shape (k + 1, ...), highest degree first
+    one = jnp.ones_like(h[0][0])
+    P = [[one]]  # P[k]: coefficients of p_k, k + 1 of them, highest degree first
     for k in range(1, n + 1):
         m = k - 1
         prev = P[k - 1]
-        new = jnp.concatenate([prev, zero]) + sg * Hf[m, m] * jnp.concatenate([zero, prev])
-        if m > 0:
-            sub = jnp.stack([Hf[i + 1, i] for i in range(m)])
-            # t[i0] = h_(i0, m) h_(i0+1, i0) ... h_(m, m-1)
-            t = Hf[:m, m] * jnp.cumprod(sub[::-1], 0)[::-1]
-            for i0 in range(m):
-                new = new.at[k - i0:].add(sg * t[i0] * P[i0])
-        P.append(new)
-    return list(P[n])
+        hm = sg * h[m][m]
+        new = [prev[0]] + [prev[j] + hm * prev[j - 1] for j in range(1, k)] + [hm * prev[k - 1]]
+        prod = None  # h_(i0+1, i0) ... h_(m, m-1), built from the bottom
+        for i0 in range(m - 1, -1, -1):
+            prod = h[i0 + 1][i0] if prod is None else prod * h[i0 + 1][i0]
+            t = sg * h[i0][m] * prod
+            for j in range(i0 + 1):
+                new[k - i0 + j] = new[k - i0 + j] + t * P[i0][j]
+        P.append(_keep(new))
+    return P[n]
 
 
 def _routh(c, cs):
@@ -249,20 +306,46 @@ def _routh(c, cs):
 
 
 def _hurwitz_sign(c):
-    """Strict Routh-Hurwitz sign test of the monic polynomial `c` (no tolerance).
+    """Strict Routh-Hurwitz sign test of the monic polynomial `c` (no tolerance),
+    fraction-free: row k+1 = r_k[0] row_(k-1) shifted - r_(k-1)[0] row_k shifted, which
+    is r_k[0] times the standard row (no division), renormalised by the power of two
+    of its first entry (exact).
+
+    While every first entry so far is positive each row is a positive multiple of the
+    standard one, so the signs tested are those of the standard array. Over- and
+    underflow can only make it say "not Hurwitz": a first entry that is not a normal
+    positive number (an underflow to a subnormal or zero, an infinity or NaN from an
+    overflow) fails the test, and a row with any non-finite entry (an infinity carries
+    its sign but not its size) fails it too, checked through the row's sum (whose
+    overflow fails it as well). A "not Hurwitz" in the bisection (module docstring,
+    step 5) only moves the bracket's upper end down, and the Newton root is then
+    rejected by the bracket or the final test: the point goes to numpy.
 
     **Returns:** ``(hurwitz, row)``, row n-2 of the array (the auxiliary polynomial's
-    coefficients r_(n-2) mu^2 + row[1] where the last pivot vanishes)."""
+    coefficients, up to a positive factor: r_(n-2) mu^2 + row[1] where the last pivot
+    vanishes; only the ratio row[1] / row[0] is used)."""
     n = len(c) - 1
     L = n // 2 + 1
     r0 = [c[i] if i <= n else 0.0 for i in range(0, 2 * L, 2)]
     r1 = [c[i] if i <= n else 0.0 for i in range(1, 2 * L, 2)]
     ok = (c[n] > 0) & (r1[0] > 0)
     for _ in range(1, n - 1):
-        q = r0[0] / jnp.where(r1[0] > 0, r1[0], 1.0)
-        r0, r1 = r1, [r0[j + 1] - q * r1[j + 1] for j in range(L - 1)] + [0.0]
-        ok = ok & (r1[0] > 0)
+        r2 = [r1[0] * r0[j + 1] - r0[0] * r1[j + 1] for j in range(L - 1)]
+        lead = r2[0]
+        ok = ok & (lead >= jnp.finfo(lead.dtype).tiny) & jnp.isfinite(_total(r2))
+        sc = _inverse_pow2(lead)
+        r2 = [x * sc for x in r2]
+        r0, r1 = r1, r2 + [0.0]
     return ok, r0
+
+
+def _inverse_pow2(x):
+    """2^-e with e the exponent of x (floor log2 |x|), clipped so that 2^-e is a normal
+    number; exact. From the exponent bits in float64 (``jnp.frexp`` costs more)."""
+    if x.dtype != jnp.float64 or jax.dtypes.canonicalize_dtype(jnp.int64) != np.int64:
+        return jnp.ldexp(jnp.ones_like(x), -jnp.clip(jnp.frexp(x)[1] - 1, -126, 126))
+    bits = jax.lax.bitcast_convert_type(x, jnp.int64)
+    return _pow2(-jnp.clip(((bits >> 52) & 0x7FF) - 1023, -1022, 1022))
 
 
 def _taylor_shift(c, a):
@@ -292,21 +375,26 @@ def _abscissa(c, H, steps=None, newton=None):
     newton = NEWTON_STEPS if newton is None else newton
     n = len(c) - 1
     lo = -c[1] / n  # mean real part <= max real part
-    d = jnp.diagonal(H, 0, 0, 1)
-    d = jnp.moveaxis(d, -1, 0)
-    aH = jnp.abs(H)
-    rows = jnp.max(d + jnp.sum(aH, 1) - jnp.abs(d), 0)
-    cols = jnp.max(d + jnp.sum(aH, 0) - jnp.abs(d), 0)
+    h = _entries(H)
+    aH = [[jnp.abs(e) for e in row] for row in h]
+    rows = functools.reduce(jnp.maximum, [
+        h[i][i] + _total([aH[i][j] for j in range(n) if j != i]) for i in range(n)])
+    cols = functools.reduce(jnp.maximum, [
+        h[j][j] + _total([aH[i][j] for i in range(n) if i != j]) for j in range(n)])
     # Gershgorin (rows or columns) bounds every Re lambda; nudged so hi > lo.
     hi = jnp.maximum(jnp.minimum(rows, cols), lo) + 1e-12 * (1.0 + jnp.abs(lo))
 
+    # The loop carries lo and the width w only: the test then has one consumer (XLA
+    # fuses a value into each of its consumers, so lo and hi as two outputs computed the
+    # whole test twice per step); hi = lo + w to rounding (far below the slack below).
     def body(_, s):
-        lo, hi = s
-        mid = 0.5 * (lo + hi)
-        ok = _hurwitz_sign(_taylor_shift(c, mid))[0]
-        return jnp.where(ok, lo, mid), jnp.where(ok, mid, hi)
+        lo, w = s
+        w = 0.5 * w
+        mid = lo + w
+        return jnp.where(_hurwitz_sign(_taylor_shift(c, mid))[0], lo, mid), w
 
-    lo, hi = jax.lax.fori_loop(0, steps, body, (lo, hi))
+    lo, w = jax.lax.fori_loop(0, steps, body, (lo, hi - lo))
+    hi = lo + w
     mid = 0.5 * (lo + hi)
     _, aux = _hurwitz_sign(_taylor_shift(c, mid))
     w2 = aux[1] / jnp.where(aux[0] != 0, aux[0], 1.0)
@@ -321,7 +409,8 @@ def _abscissa(c, H, steps=None, newton=None):
         inv = 1.0 / jnp.where(m > 0, m, 1.0)
         ux, uy = (pr * dr + pi * di) * inv, (pi * dr - pr * di) * inv
         ux, uy = jnp.where(m > 0, ux, 0.0), jnp.where(m > 0, uy, 0.0)
-        return x - ux, y - uy, jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
+        out = x - ux, y - uy, jnp.where(m > 0, jnp.hypot(ux, uy), jnp.inf)
+        return _keep(out) if n <= UNROLL_MAX else out
 
     x, y, step = _loop(0, newton, newton_step, (x, y, jnp.full_like(x, jnp.inf)), n)
     size = 1.0 + jnp.abs(x) + jnp.abs(y)
@@ -358,7 +447,7 @@ def _solve_hessenberg(H, refl, rhs):
         f = jax.lax.dynamic_slice_in_dim(rhs, k, 2, 0)
         rhs = jax.lax.dynamic_update_slice_in_dim(
             rhs, jnp.stack([c * f[0] + s * f[1], c * f[1] - s * f[0]]), k, 0)
-        return R, rhs
+        return _keep((R, rhs)) if n <= UNROLL_MAX else (R, rhs)
 
     R, rhs = _loop(0, n - 1, givens, (H, rhs), n)
     cols = jnp.arange(n).reshape((n,) + (1,) * (H.ndim - 2))
@@ -369,8 +458,8 @@ def _solve_hessenberg(H, refl, rhs):
         rii = jax.lax.dynamic_index_in_dim(row, i, 0, keepdims=False)
         acc = jax.lax.dynamic_index_in_dim(rhs, i, 0, keepdims=False) - jnp.sum(
             jnp.where(cols > i, row, 0.0) * y, 0)
-        return jax.lax.dynamic_update_index_in_dim(
-            y, acc / jnp.where(rii != 0, rii, 1.0), i, 0)
+        y = jax.lax.dynamic_update_index_in_dim(y, acc / jnp.where(rii != 0, rii, 1.0), i, 0)
+        return _keep(y) if n <= UNROLL_MAX else y
 
     y = _loop(0, n, substitute, jnp.zeros_like(rhs), n)
     return _reflect(refl, y, forward=False)
@@ -384,7 +473,7 @@ def _reflect(refl, y, forward):
         for k in order:
             v, beta = refl[k]
             w = beta * jnp.sum(v * y[k + 1:], 0)
-            y = y.at[k + 1:].add(-v * w)
+            y = _keep(y.at[k + 1:].add(-v * w))
         return y
     V, B = refl
     m = V.shape[0]
@@ -460,10 +549,11 @@ def _analysis(At, bt, tol, abscissa):
     """The analysis variables from A (n, n, ...) and b (n, ...) or None, points last."""
     n = At.shape[0]
     As, down, rescale = _scale(At)
+    # Each stage's results in memory (see _keep): every later one reads them.
     H, refl = _hessenberg(As)
     c = _char_poly(H)
     cs = _char_poly(H, absolute=True)
-    piv, size, _ = _routh(c, cs)
+    piv, size, _ = _keep(_routh(c, cs))
     inner = jnp.ones_like(c[n], dtype=bool)
     for r, s in zip(piv[:-1], size[:-1], strict=True):
         inner = inner & (r > tol * s)
@@ -482,7 +572,7 @@ def _analysis(At, bt, tol, abscissa):
         "hurwitz_margin": rl / jnp.where(sl > 0, sl, 1.0),
     }
     if abscissa:
-        x, y, conv = _abscissa(c, H)
+        x, y, conv = _keep(_abscissa(c, H))
         r = jnp.hypot(x, y)
         out["spectral_abscissa"] = rescale(x, 1)
         out["damping_ratio"] = jnp.where(r > 0, -x / jnp.where(r > 0, r, 1.0), jnp.nan)
@@ -490,7 +580,7 @@ def _analysis(At, bt, tol, abscissa):
         out["converged"] = conv
     if bt is None:
         bt = jnp.zeros_like(At[0])
-    xs = _solve_hessenberg(H, refl, -down(bt))
+    xs = _keep(_solve_hessenberg(H, refl, -down(bt)))
     ok = stable & jnp.all(jnp.isfinite(xs), 0)
     out["x_eq"] = jnp.moveaxis(jnp.where(ok, xs, jnp.nan), 0, -1)
     out["eq_exists"] = ok
@@ -551,10 +641,19 @@ BLOCK = 1024
 def _linear_jit(A, b, tol, abscissa, has_b):
     def block(Ab):
         A, b = Ab
+        # Non-finite points are results (module docstring of linear_analysis), masked
+        # here rather than on the host (a pass over A that competes with the kernels):
+        # computed on zeros, then reported as undefined.
+        bad = ~jnp.all(jnp.isfinite(A), axis=(1, 2))
+        if has_b:
+            bad = bad | ~jnp.all(jnp.isfinite(b), axis=1)
+            b = jnp.where(bad[:, None], 0.0, b)
+        A = jnp.where(bad[:, None, None], 0.0, A)
         # Points last: every entry is a contiguous array, so each elementwise step is one
         # vectorised loop.
-        return _analysis(jnp.moveaxis(A, 0, -1), jnp.moveaxis(b, 0, -1) if has_b else None,
-                         tol, abscissa)
+        out = _analysis(jnp.moveaxis(A, 0, -1), jnp.moveaxis(b, 0, -1) if has_b else None,
+                        tol, abscissa)
+        return {k: _undefined(k, v, bad) for k, v in out.items()}
 
     size, n = A.shape[0], A.shape[-1]
     if size <= BLOCK or size % BLOCK:
@@ -563,6 +662,21 @@ def _linear_jit(A, b, tol, abscissa, has_b):
     out = jax.lax.map(block, (A.reshape(nb, BLOCK, n, n),
                               b.reshape(nb, BLOCK, n) if has_b else None))
     return {k: v.reshape((size,) + v.shape[2:]) for k, v in out.items()}
+
+
+def _undefined(key, v, bad):
+    """Output `key` with the points `bad` (non-finite input) set to undefined: False,
+    crossing -1, NaN; ``converged`` True (nothing for the numpy fallback to redo)."""
+    mask = bad.reshape(bad.shape + (1,) * (v.ndim - 1))
+    if key == "converged":
+        fill = True
+    elif v.dtype == jnp.bool_:
+        fill = False
+    elif key == "crossing":
+        fill = CROSSING_UNDEFINED
+    else:
+        fill = jnp.nan
+    return jnp.where(mask, jnp.asarray(fill, v.dtype), v)
 
 
 def _devices():
@@ -645,48 +759,54 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
         raise InputError("tol", f"expected a number in [0, 1), got {tol!r}")
     A, b, lead = _check(A, b)
     N, n, _ = A.shape
-    if b is None:  # one compiled kernel per n, with or without b
-        b = np.zeros((N, n))
-    bad = ~np.all(np.isfinite(A), axis=(1, 2)) | ~np.all(np.isfinite(b), axis=1)
-    if bad.any():
-        A = np.where(bad[:, None, None], 0.0, A)
-        b = np.where(bad[:, None], 0.0, b)
     # Two kernel sizes per n (a block, or a whole chunk of blocks): compiled once each.
     size = min(int(chunk), BLOCK) if N <= BLOCK else int(chunk)
     devices = _devices() if size < N else _devices()[:1]
-    parts, pending = [], []
+    # b = 0: one zero chunk per device (one compiled kernel per n, with or without b)
+    zeros = None if b is not None else [jax.device_put(np.zeros((size, n)), d)
+                                        for d in devices]
+    res, pending = None, []
     for i, lo in enumerate(range(0, N, size)):
         m = min(size, N - lo)
         sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), N - 1)
-        dev = devices[i % len(devices)]
-        pending.append((m, _linear_jit(jax.device_put(A[sel], dev), jax.device_put(b[sel], dev),
-                                       float(tol), bool(abscissa), True)))
+        k = i % len(devices)
+        dev = devices[k]
+        bd = zeros[k] if b is None else jax.device_put(b[sel], dev)
+        pending.append((lo, m, _linear_jit(jax.device_put(A[sel], dev), bd, float(tol),
+                                           bool(abscissa), True)))
         # One chunk per device plus one in flight: the host prepares one while the
-        # kernels run, and memory stays bounded by the chunk size.
+        # kernels run, and memory stays bounded by the chunk size. A finished chunk's
+        # numpy fallback runs here too, while the other devices compute.
         while pending and (lo + size >= N or len(pending) > len(devices) + 1):
-            m0, out = pending.pop(0)
-            parts.append({k: np.array(v)[:m0] for k, v in out.items()})
-    res = {k: np.concatenate([q[k] for q in parts]) if len(parts) > 1 else parts[0][k]
-           for k in parts[0]}
+            lo0, m0, out = pending.pop(0)
+            part = {k: np.asarray(v)[:m0] for k, v in out.items()}
+            if res is None:
+                # views of the first chunk where it is all (copied: written below)
+                res = {k: np.array(v) if m0 == N else np.empty((N,) + v.shape[1:], v.dtype)
+                       for k, v in part.items()}
+            if m0 < N:
+                for k, v in part.items():
+                    res[k][lo0:lo0 + m0] = v
+            if abscissa:
+                _fallback(A, res, lo0, m0)
     if abscissa:
-        conv = res.pop("converged")
+        res.pop("converged")
         res.pop("dominant_imag")
-        sa = res["spectral_abscissa"]
-        odd = ~conv | (res["stable"] & (sa >= 0)) | (~res["stable"] & ~res["marginal"]
-                                                      & (sa < 0))
-        idx = np.flatnonzero(odd & ~bad)
-        if idx.size:
-            lam = _dominant(np.linalg.eigvals(A[idx]))
-            sa[idx] = lam.real
-            r = np.abs(lam)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                res["damping_ratio"][idx] = np.where(r > 0, -lam.real / r, np.nan)
-    if bad.any():
-        for k, v in res.items():
-            if v.dtype == bool:
-                v[bad] = False
-            elif k == "crossing":
-                v[bad] = CROSSING_UNDEFINED
-            else:
-                v[bad] = np.nan
     return {k: v.reshape(lead + v.shape[1:]) for k, v in res.items()}
+
+
+def _fallback(A, res, lo, m):
+    """Points lo..lo+m-1 of `res` whose fast abscissa is not trustworthy (not converged,
+    or its sign contradicts the verdict) recomputed with ``numpy.linalg.eigvals``
+    (non-finite points come back converged, NaN: left alone)."""
+    part = slice(lo, lo + m)
+    sa, stable = res["spectral_abscissa"][part], res["stable"][part]
+    odd = ~res["converged"][part] | (stable & (sa >= 0)) | (
+        ~stable & ~res["marginal"][part] & (sa < 0))
+    idx = np.flatnonzero(odd)
+    if idx.size:
+        lam = _dominant(np.linalg.eigvals(A[lo + idx]))
+        sa[idx] = lam.real
+        r = np.abs(lam)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            res["damping_ratio"][lo + idx] = np.where(r > 0, -lam.real / r, np.nan)

@@ -74,9 +74,9 @@ class _Group(click.Group):
             click.echo(_usage_line(exc), err=True)
             ctx.exit(2)
         except KeyboardInterrupt:
-            # Ctrl-C: click would print "Aborted!" (exit 1). A sweep lets its running
-            # chunks finish and keeps every finished one (their markers are written after
-            # their files), so one line says how to go on; 130 is the shell's SIGINT code.
+            # Ctrl-C: click would print "Aborted!" (exit 1). A sweep stops at once and keeps
+            # every finished chunk (a marker is written after its chunk's files, so one cut
+            # short is recomputed), so one line says how to go on; 130: the shell's SIGINT.
             hint = ("the chunks finished so far are kept; rerun it with --resume to finish"
                     if ctx.invoked_subcommand == "sweep" else "rerun it to finish")
             click.echo(f"error: interrupted: {hint}", err=True)

@@ -193,7 +193,7 @@ def test_compare_same_run_agrees(runs, tmp_path):
 def test_compare_bad_input_writes_nothing(runs, tmp_path):
     out = tmp_path / "cmp"
     one_line_error(invoke("compare", runs["a"], runs["other"], "--out", out), "RUN_B")
-    one_line_error(invoke("compare", runs["a"], tmp_path / "none", "--out", out), "RUN_DIR")
+    one_line_error(invoke("compare", runs["a"], tmp_path / "none", "--out", out), "RUN_B")
     (tmp_path / "file").write_text("")
     one_line_error(invoke("compare", runs["a"], runs["b"], "--out", tmp_path / "file"),
                    "--out")

@@ -153,8 +153,14 @@ def compare_runs(run_a, run_b, out) -> dict:
     from ..reports._maps import _matplotlib
     from ..sweeps import Run
 
-    ra = Run.open(run_a)
-    rb = Run.open(run_b)
+    def opened(run, field):  # Run.open names RUN_DIR; here the argument is RUN_A or RUN_B
+        try:
+            return Run.open(run)
+        except InputError as exc:
+            raise InputError(field, exc.message) from None
+
+    ra = opened(run_a, "RUN_A")
+    rb = opened(run_b, "RUN_B")
     name_a, name_b = str(run_a), str(run_b)
     ds_a, ds_b = ra.dataset(), rb.dataset()
     _need(ds_a, name_a, "RUN_A")

@@ -237,7 +237,6 @@ def test_vmap_equals_point_by_point():
                 assert_allclose(batch[k][i], np.asarray(v), rtol=1e-12, atol=1e-14, err_msg=k)
 
 
-
 def test_a_nan_leaf_is_not_taken_for_a_constant_one():
     """CoupledParams built directly (no create() checks) with a NaN in a leaf: the other
     points keep their own values (np.ptp of such a leaf is NaN, not > 0)."""
@@ -251,6 +250,7 @@ def test_a_nan_leaf_is_not_taken_for_a_constant_one():
     for k in ("stable", "spectral_abscissa", "x_R_eq"):
         assert_allclose(res[k][keep], good[k][keep], rtol=1e-12, err_msg=k)
     assert np.isnan(res["spectral_abscissa"][2]) and not res["stable"][2]
+
 
 def test_float64_does_not_leak_into_user_config():
     # A fresh interpreter with x64 off (this process's flag may be anything): analyze runs in

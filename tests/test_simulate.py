@@ -205,7 +205,6 @@ def test_vmap_batch_equals_point_by_point():
             assert_allclose(batch[k][i], single[k], rtol=1e-13, atol=1e-15, err_msg=k)
 
 
-
 @pytest.mark.parametrize("integrator", ["exact", "rk4"])
 def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
     """A chunk of several tiles (_simulate.TILE points each, run one after another) gives
@@ -228,6 +227,7 @@ def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
     for a, b in ((out_t, out_w), (traj_t, traj_w)):
         for k in b:
             assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+
 
 def test_shared_leaves_as_scalars_equal_point_by_point():
     """Leaves shared by every point (scalars, stride-0 broadcast views) reach the kernel as

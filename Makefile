@@ -30,8 +30,12 @@ browser:
 		DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq chromium chromium-driver; \
 	fi
 
+# Two pytest workers (pytest-xdist), one file per worker at a time: most tests are bound by
+# one core (JAX compiles, subprocesses), so the suite takes ~11 minutes on the 2-core CI
+# machine instead of ~17; `--dist loadfile` keeps each file's module fixtures in one worker.
+TEST_WORKERS ?= 2
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -27,7 +27,7 @@ FORBIDDEN = ("cvxpy", "clarabel", "mujoco", "matplotlib", "control",
              "hrcmap.validation", "xarray", "pandas", "dask", "distributed")
 
 _PROBE = textwrap.dedent("""
-    import json, os, sys
+    import gc, json, os, sys
     from hrcmap.cli import main
 
     def logged(*args):  # a worker's modules once its chunk is written
@@ -49,6 +49,7 @@ _PROBE = textwrap.dedent("""
         code = 0
     print("MODULES=" + json.dumps(sorted(sys.modules)))
     print("CODE=" + json.dumps(code))
+    print("FROZEN=" + json.dumps(gc.get_freeze_count()))
 """)
 
 
@@ -109,6 +110,24 @@ def test_analysis_sweep_imports_nothing_heavy(tmp_path):
     assert np.isfinite(ds["spectral_abscissa"].values).all()
     # the CLI counts the variables through zarr, as xarray lists them
     assert f"7 x 5 points (K_Rp, K_Rf), {len(ds.data_vars)} variables" in out
+    # its own process froze the imports' objects (cli.freeze_imports: a faster exit)
+    assert int(next(ln for ln in out.splitlines() if ln.startswith("FROZEN="))[7:]) > 10_000
+
+
+def test_a_sweep_in_another_process_freezes_nothing(tmp_path):
+    """``cli`` called in a test or notebook must not make that process's objects permanent."""
+    import gc
+
+    from click.testing import CliRunner
+
+    from hrcmap.cli import cli
+
+    before = gc.get_freeze_count()
+    res = CliRunner().invoke(cli, ["sweep", "--example", "zhao2023-fig4", "--out",
+                                   str(tmp_path / "run"), "--quiet", "--set",
+                                   "sweep.K_Rp.num=3", "--set", "sweep.K_Rf.num=3"])
+    assert res.exit_code == 0, res.output
+    assert gc.get_freeze_count() == before
 
 
 def test_lazy_registry_and_analysis_api():

@@ -10,6 +10,7 @@ error with a path (a full or read-only filesystem). A run that could not be comp
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 
@@ -18,6 +19,10 @@ import click
 from .._errors import InputError, RunError
 
 __all__ = ["cli", "main"]
+
+#: True in the ``hrcmap`` process itself (:func:`main`), False where ``cli`` is called in
+#: someone else's process (tests, a notebook).
+_OWN_PROCESS = False
 
 #: Sub-command modules; each defines a click object named ``command``.
 _COMMAND_MODULES = ["sweep", "plot", "params", "demo", "certify", "validate", "penducobot", "otg",
@@ -111,6 +116,17 @@ def _compilation_cache() -> None:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 
+def freeze_imports() -> None:
+    """In the ``hrcmap`` process only: mark every object made so far (by the imports, JAX's
+    mostly) as permanent, so that no garbage collection walks them again: in this process,
+    in its forked workers (whose pages stay shared) or at exit, where that walk took ~0.35 s
+    (measured on the 2-core machine). Objects made later are collected and finalised as
+    usual. Not in another program's process, whose objects it would keep for ever.
+    """
+    if _OWN_PROCESS:
+        gc.freeze()
+
+
 def main(argv=None):
     """Console-script entry point.
 
@@ -118,5 +134,7 @@ def main(argv=None):
 
     - `argv`: the arguments (default: ``sys.argv[1:]``).
     """
+    global _OWN_PROCESS
+    _OWN_PROCESS = True
     _compilation_cache()
     cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)

@@ -53,7 +53,9 @@ def command(config, example, out, sets, resume, chunk_points, executor, schedule
     from ..sweeps._config import apply_set
     from ..sweeps._location import location
     from ..sweeps._zarr import store_variables
+    from . import freeze_imports
 
+    freeze_imports()
     if (config is None) == (example is None):
         raise InputError("CONFIG", "give a CONFIG.toml file or --example NAME (not both)")
     if example is not None:

@@ -13,9 +13,11 @@ from pathlib import Path
 
 import dask.array as da
 import numpy as np
+import pytest
 import xarray as xr
 import zarr.codecs as zc
 
+from hrcmap.sweeps import _zarr
 from hrcmap.sweeps._zarr import (
     CODEC,
     STORE,
@@ -125,3 +127,86 @@ def test_add_variables_writes_xarrays_bytes(tmp_path):
     add_variables(new, DIMS, (7, 5, 1), CHUNKS, extra, ATTRS)
     assert {f"{n}/zarr.json" for n in extra} <= set(_files(new))
     _assert_same(ref, new)
+
+
+def _zarr_write(run_dir, region, values):
+    """The oracle: zarr's own write of each variable's region (what write_chunk did)."""
+    import zarr
+
+    group = zarr.open_group(Path(run_dir) / STORE, mode="r+", zarr_format=3)
+    for name, value in values.items():
+        group[name][region] = value
+
+
+def _chunk_values(rng, shape, nan=0.0, fill=False):
+    """Values of the four test variables over `shape`; `fill`: every one its fill value
+    (NaN, False, 0, 0: zarr stores no such chunk)."""
+    if fill:
+        return {"stable": np.zeros(shape, bool), "mode": np.zeros(shape, np.int8),
+                "switches": np.zeros(shape, np.int32),
+                "spectral_abscissa": np.full(shape, np.nan)}
+    x = rng.normal(size=shape)
+    x[rng.random(shape) < nan] = np.nan
+    return {"stable": rng.random(shape) > 0.5,
+            "mode": rng.integers(0, 5, shape).astype(np.int8),
+            "switches": rng.integers(-1000, 1000, shape).astype(np.int32),
+            "spectral_abscissa": x}
+
+
+def test_local_chunk_writes_are_zarrs_bytes(tmp_path, monkeypatch):
+    """write_chunk writes a local store's chunk files without zarr (speed): every file is
+    the one zarr writes, for whole chunks, the grid's edge (padded with the fill value),
+    chunks all of the fill value (not stored; a stored one removed), -0.0 against a NaN
+    fill, and after overwriting a chunk."""
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    for run in (ref, new):
+        create_store(run, DIMS, COORDS, CHUNKS, VARIABLES, ATTRS)
+    # every write below must take the direct path: zarr's is not there to fall back on
+    monkeypatch.setattr(_zarr, "_open_group", lambda *a: pytest.fail("went through zarr"))
+    rng = np.random.default_rng(1)
+    whole, edge = (slice(0, 4), slice(0, 5), slice(0, 1)), (slice(4, 7), slice(0, 5), slice(0, 1))
+    steps = [(whole, _chunk_values(rng, (4, 5, 1), nan=0.3)),
+             (edge, _chunk_values(rng, (3, 5, 1), nan=1.0)),   # float part all NaN
+             (whole, _chunk_values(rng, (4, 5, 1), fill=True)),  # removes the files above
+             (edge, {"spectral_abscissa": np.full((3, 5, 1), -0.0),
+                     "stable": np.ones((3, 5, 1), bool)})]
+    for i, (region, values) in enumerate(steps):
+        _zarr_write(ref, region, values)
+        write_chunk(new, DIMS, region, values)
+        _assert_same(ref, new)
+        if i == 2:
+            assert not any(k.endswith("c/0/0/0") for k in _files(new) if "/zarr.json" not in k)
+    ds = open_store(new)
+    np.testing.assert_array_equal(ds["spectral_abscissa"].values[4:], -0.0)
+    assert np.signbit(ds["spectral_abscissa"].values[4:]).all()
+
+
+def test_local_chunk_writes_follow_zarrs_write_empty_chunks(tmp_path):
+    import zarr
+
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    for run in (ref, new):
+        create_store(run, DIMS, COORDS, CHUNKS, VARIABLES, ATTRS)
+    region = (slice(0, 4), slice(0, 5), slice(0, 1))
+    values = _chunk_values(None, (4, 5, 1), fill=True)
+    with zarr.config.set({"array.write_empty_chunks": True}):
+        _zarr_write(ref, region, values)
+        write_chunk(new, DIMS, region, values)
+    _assert_same(ref, new)
+    assert "stable/c/0/0/0" in _files(new)
+
+
+def test_a_zstd_store_is_written_by_zarr(tmp_path):
+    """A layout the direct writer does not handle (an older run's zstd) goes through zarr."""
+    import zarr
+
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    for run in (ref, new):
+        group = zarr.open_group(run / STORE, mode="w", zarr_format=3)
+        group.create("x", shape=(7, 5), chunks=(4, 5), dtype="float64", fill_value=np.nan,
+                     compressors=(zc.ZstdCodec(level=0),), dimension_names=("a", "b"))
+    values = {"x": np.random.default_rng(2).normal(size=(3, 5))}
+    _zarr_write(ref, (slice(4, 7), slice(0, 5)), values)
+    write_chunk(new, ("a", "b"), (slice(4, 7), slice(0, 5)), values)
+    _assert_same(ref, new)
+    np.testing.assert_array_equal(open_store(new)["x"].values[4:], values["x"])

@@ -118,9 +118,138 @@ def write_chunk(run_dir, dims, region: tuple[slice, ...],
 
         sync(_write_remote(_target(loc), region, values))
         return
-    group = _open_group(run_dir, "r+")
+    group = None
     for name, value in values.items():
-        group[name][region] = value
+        if not _write_local_chunk(loc.path / STORE / name, region, value):
+            group = group if group is not None else _open_group(run_dir, "r+")
+            group[name][region] = value
+
+
+#: Per array folder: (zarr.json's mtime and size, its :func:`_local_layout`).
+_LAYOUTS: dict = {}
+
+
+def _local_layout(array_dir):
+    """What :func:`_write_local_chunk` needs from a local array's ``zarr.json`` (cached
+    while the file is unchanged), or None for a layout it leaves to zarr."""
+    meta = array_dir / "zarr.json"
+    try:
+        st = meta.stat()
+    except OSError:
+        return None
+    key = (st.st_mtime_ns, st.st_size)
+    hit = _LAYOUTS.get(array_dir)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    layout = _parse_layout(meta.read_text())
+    _LAYOUTS[array_dir] = (key, layout)
+    return layout
+
+
+def _parse_layout(text: str):
+    """(chunk shape, dtype, fill value, chunk key separator, blosc encoder or None) of an
+    array whose chunks are plain little-endian bytes, optionally blosc-compressed, in a
+    regular grid with zarr's default chunk keys; None for anything else (zarr writes it)."""
+    import json
+
+    import zarr.codecs as zc
+
+    m = json.loads(text)
+    grid, keys = m.get("chunk_grid", {}), m.get("chunk_key_encoding", {})
+    if (m.get("zarr_format") != 3 or m.get("node_type") != "array"
+            or m.get("storage_transformers") or grid.get("name") != "regular"
+            or keys.get("name") != "default" or not isinstance(m.get("data_type"), str)):
+        return None
+    codecs = m.get("codecs") or []
+    if not codecs or codecs[0].get("name") != "bytes" or len(codecs) > 2:
+        return None
+    if (codecs[0].get("configuration") or {}).get("endian", "little") != "little":
+        return None
+    blosc = None
+    if len(codecs) == 2:
+        if codecs[1].get("name") != "blosc":
+            return None
+        # zarr's own encoder for this configuration, so that the bytes are zarr's.
+        blosc = getattr(zc.BloscCodec.from_dict(codecs[1]), "_blosc_codec", None)
+        if blosc is None:
+            return None
+    try:
+        dtype = np.dtype(m["data_type"]).newbyteorder("<")
+    except TypeError:
+        return None
+    fill = m.get("fill_value")
+    if isinstance(fill, str):
+        fill = {"NaN": np.nan, "Infinity": np.inf, "-Infinity": -np.inf}.get(fill)
+    if dtype.kind not in "biuf" or isinstance(fill, str | list | dict) or fill is None:
+        return None
+    shape = tuple(grid["configuration"]["chunk_shape"])
+    sep = (keys.get("configuration") or {}).get("separator", "/")
+    return shape, dtype, np.asarray(fill, dtype=dtype), sep, blosc
+
+
+def _all_fill(chunk: np.ndarray, fill: np.ndarray) -> bool:
+    """zarr's test for a chunk it does not store (``NDBuffer.all_equal``): bit for bit
+    against a zero fill (-0.0 is stored), else equal with NaN equal to NaN."""
+    if fill.dtype.kind == "f" and fill == 0.0:
+        void = "V" + str(chunk.dtype.itemsize)
+        return bool(np.all(chunk.view(void) == fill.reshape(1).view(void)[0]))
+    return bool(np.array_equal(chunk, np.broadcast_to(fill, chunk.shape), equal_nan=True))
+
+
+def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
+    """Write one whole Zarr chunk of a local array as zarr does, without zarr.
+
+    zarr's write path (a thread hop per call, its asyncio codec pipeline) cost ~4x the blosc
+    encoding itself for a 250k-point chunk of the 12 analysis variables (~70 against ~15 ms
+    on one core of the 2-core machine). The same bytes: zarr's blosc encoder for the
+    array's configuration, the chunk padded with the fill value past the grid's edge, an
+    all-fill chunk not stored (and an old file removed) unless zarr's
+    ``array.write_empty_chunks`` is set, the file replaced atomically
+    (``tests/test_zarr_metadata.py`` compares every byte with zarr's own writes).
+
+    **Returns:** False, having written nothing, where the array's layout or the region is
+    not one this handles (the caller writes it through zarr).
+    """
+    import os
+    import uuid
+
+    layout = _local_layout(array_dir)
+    if layout is None:
+        return False
+    shape, dtype, fill, sep, blosc = layout
+    value = np.asarray(value)
+    if value.ndim != len(shape) or len(region) != len(shape):
+        return False
+    index = []
+    for r, c, n in zip(region, shape, value.shape, strict=True):
+        if r.step not in (None, 1) or r.start is None or r.start % c or r.stop - r.start != n:
+            return False
+        if n > c:
+            return False
+        index.append(r.start // c)
+    if value.shape == shape:
+        chunk = np.ascontiguousarray(value, dtype=dtype)
+    else:  # the grid's edge: zarr pads the chunk with the fill value
+        chunk = np.full(shape, fill, dtype=dtype)
+        chunk[tuple(slice(0, n) for n in value.shape)] = value
+    import zarr
+
+    path = array_dir / sep.join(["c", *map(str, index)])
+    if not zarr.config.get("array.write_empty_chunks") and _all_fill(chunk, fill):
+        path.unlink(missing_ok=True)
+        return True
+    data = chunk.reshape(-1).view(np.uint8)
+    encoded = blosc.encode(data) if blosc is not None else data
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex}.partial")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(encoded)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return True
 
 
 def _open_group(run_dir, mode: str):

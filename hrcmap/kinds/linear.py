@@ -33,6 +33,21 @@ from .base import ParamSpec
 
 __all__ = ["Linear"]
 
+
+def _matrices_jit(spec: LinearModelSpec, values):
+    """``spec.matrices`` compiled once per model and batch shape: op by op, the entries
+    of a 6-state model took ~70% of a sweep chunk's time (~450 dispatches a chunk)."""
+    import jax
+
+    global _MATRICES
+    if _MATRICES is None:
+        # the spec is static, hashed by identity (one per parsed config)
+        _MATRICES = jax.jit(lambda spec, values: spec.matrices(values), static_argnums=0)
+    return _MATRICES(spec, values)
+
+
+_MATRICES = None
+
 _MODEL_KEYS = ("states", "A", "b", "x0", "parameters")
 
 
@@ -65,7 +80,9 @@ class Linear(LinearKind):
 
     @float64
     def matrices(self, values):
-        A, b = self.spec.matrices(values)
+        used = {k: np.asarray(v, dtype=np.float64) for k, v in values.items()
+                if k in self.spec.parameters}
+        A, b = _matrices_jit(self.spec, used)
         return np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)
 
     def x0(self, values, cfg):

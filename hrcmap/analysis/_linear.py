@@ -39,9 +39,13 @@ blocks of 1024 points that stay in cache), which XLA fuses into a few loops; bat
    shifted: a positive multiple of the standard row while the pivots are positive, so
    the same signs, without divisions), each row renormalised by the power of two of its
    first entry; an over- or underflow there can only make it say "not Hurwitz", which
-   sends the point to numpy (``_hurwitz_sign``). Twelve bisection steps: with ten, 0.8 %
-   of random n = 6 points went to numpy (whose ``eigvals`` then cost more than the two
-   extra steps), with twelve 0.3 %.
+   sends the point to numpy (``_hurwitz_sign``). 24 bisection steps: on a model whose
+   Gershgorin bracket is wide against the gaps between its dominant pairs (a 6-state
+   chain of masses swept over a spring and a damper, three pairs within 2 % of the
+   spectral radius), 12 steps left Newton a bracket wide enough to converge to the wrong
+   pair at 10 % of the points (up to 25 % of a chunk), all then computed by numpy; 24
+   steps leave 0.2 % (random n = 6 matrices: 0.3 % -> 0.01 %); the kernel's time grew by
+   less than the machine's noise at n = 6, 3 % at n = 12 and 7 % at n = 4.
    ``damping_ratio`` is -Re z / |z| of that dominant root z: in (0, 1) for a stable
    complex pair, 1 for a real negative root, -1 for a real positive one, NaN at z = 0.
 6. **Equilibrium** x_eq = -A^-1 b from the same Hessenberg form: Givens QR of H (no
@@ -108,7 +112,7 @@ TOL = 1e-10
 CROSSING_STABLE, CROSSING_REAL, CROSSING_COMPLEX, CROSSING_UNDEFINED = 0, 1, 2, -1
 #: Bisection steps of the abscissa bracket and Newton steps after it (bench_linear.py;
 #: module docstring, step 5).
-BISECTION_STEPS, NEWTON_STEPS = 12, 6
+BISECTION_STEPS, NEWTON_STEPS = 24, 6
 
 LINEAR_ANALYSIS_VARIABLES = {
     "stable": ("", "exact verdict: every eigenvalue of A has Re < 0 (Routh-Hurwitz, to tol)"),

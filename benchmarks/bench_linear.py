@@ -11,6 +11,10 @@ best of 3) for
 - n = 6 and n = 12 on random matrices (half stable): kernel alone and public function;
 - numpy's batched ``eigvals`` on the same matrices (the per-point alternative);
 
+- the n = 6 map as a user makes it: ``hrcmap sweep`` of ``benchmarks/chain6.toml`` (a
+  linear-kind chain of masses, whole process, a worker per core), its points/s including
+  the Zarr writes, beside numpy ``eigvals`` on the same model's matrices;
+
 with the accuracy against numpy eigvals (max |abscissa error| / spectral radius, verdict
 mismatches away from the boundary) and the share of points the fast abscissa hands to
 the numpy fallback; and the first-call wall time at n = 12 (compile included: the loop
@@ -31,6 +35,7 @@ on one.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 
@@ -113,6 +118,47 @@ def first_call_n12():
     return t1 - t0, t2 - t1
 
 
+CHAIN6 = os.path.join(os.path.dirname(os.path.abspath(__file__)), "chain6.toml")
+
+
+def map_rate(quick: bool):
+    """The n = 6 map as a user makes it: ``hrcmap sweep`` of benchmarks/chain6.toml (the
+    linear kind, 6 states; its default workers, one per core) as a whole process, best of
+    2 after a first run that fills the benchmark's own compilation cache. Returns (points,
+    the executor's points/s including the Zarr writes, whole-process seconds, numpy eigvals
+    points/s on the same model's matrices)."""
+    import subprocess
+    import sys
+    import tempfile
+    import tomllib
+
+    from hrcmap.sweeps import parse_config
+
+    side = 1000 if quick else 2000
+    sets = ["--set", f"sweep.k1.num={side}", "--set", f"sweep.c1.num={side}"]
+    best = None
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache")}
+        for _ in range(3):
+            out = os.path.join(tmp, "run")
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hrcmap.cli", "sweep", CHAIN6, "--out", out,
+                            "--quiet", *sets], check=True, env=env, stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - t0
+            with open(os.path.join(out, "manifest.json")) as fh:
+                rate = json.load(fh)["last_session"]["points_per_second"]
+            subprocess.run(["rm", "-rf", out], check=True)
+            best = (rate, wall) if best is None or rate > best[0] else best
+    with open(CHAIN6, "rb") as fh:
+        cfg = parse_config(tomllib.load(fh))
+    k1, c1 = np.meshgrid(cfg.axes["k1"], cfg.axes["c1"], indexing="ij")
+    M = 1 << 16
+    sel = np.random.default_rng(6).choice(k1.size, M, replace=False)
+    A, _ = cfg.model.spec.matrices_numpy({"k1": k1.ravel()[sel], "c1": c1.ravel()[sel]})
+    t_np = best_of(lambda: np.linalg.eigvals(A), reps=1)
+    return side * side, best[0], best[1], M / t_np
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -164,6 +210,12 @@ def main():
                   f"{kr / TARGET_N6_RATE:.2f} of it ({verdict(kr >= TARGET_N6_RATE)}), "
                   f"linear_analysis {M / t_pub / TARGET_N6_RATE:.2f} "
                   f"({verdict(M / t_pub >= TARGET_N6_RATE)})")
+    pts, rate, wall, np_rate = map_rate(args.quick)
+    print(f"n=6 map (hrcmap sweep of benchmarks/chain6.toml, {pts:.0e} points, one worker per "
+          f"core, whole process {wall:.1f} s): {rate:,.0f} points/s including the Zarr writes "
+          f"| numpy eigvals on the same model's matrices {np_rate:,.0f}/s "
+          f"({rate / np_rate:.1f}x) | {rate / TARGET_N6_RATE:.2f} of the 1e6 target "
+          f"({verdict(rate >= TARGET_N6_RATE)})")
     print(f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
 
 

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr.codecs as zc
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hrcmap.sweeps import _zarr
 from hrcmap.sweeps._zarr import (
@@ -210,3 +212,52 @@ def test_a_zstd_store_is_written_by_zarr(tmp_path):
     write_chunk(new, ("a", "b"), (slice(4, 7), slice(0, 5)), values)
     _assert_same(ref, new)
     np.testing.assert_array_equal(open_store(new)["x"].values[4:], values["x"])
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_direct_chunk_writes_match_zarr_on_random_layouts(tmp_path_factory, data):
+    """Property: for any grid (1-3 dimensions, edges included), chunk shape, dtype and
+    values (NaN, fill values, -0.0 mixed in), writing every chunk in a random order, some
+    twice, leaves the same files as zarr's own writes."""
+    import zarr
+
+    ndim = data.draw(st.integers(1, 3))
+    shape = tuple(data.draw(st.lists(st.integers(1, 9), min_size=ndim, max_size=ndim)))
+    chunks = tuple(data.draw(st.integers(1, s)) for s in shape)
+    dtype = np.dtype(data.draw(st.sampled_from(["bool", "int8", "int32", "float64"])))
+    dims = tuple(f"d{i}" for i in range(ndim))
+    tmp = tmp_path_factory.mktemp("layout")
+    ref, new = tmp / "ref", tmp / "new"
+    for run in (ref, new):
+        create_store(run, dims, {d: np.arange(float(s)) for d, s in zip(dims, shape,
+                                                                         strict=True)},
+                     chunks, {"v": (dtype.name, "", "")}, {})
+    grid = [range(0, s, c) for s, c in zip(shape, chunks, strict=True)]
+    regions = [tuple(slice(o, min(o + c, s)) for o, c, s in zip(origin, chunks, shape,
+                                                                strict=True))
+               for origin in np.array(np.meshgrid(*grid, indexing="ij")).reshape(ndim, -1).T]
+    order = data.draw(st.permutations(list(range(len(regions)))))
+    order += data.draw(st.lists(st.sampled_from(range(len(regions))), max_size=3))
+    seed = data.draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    for i in order:
+        region = regions[i]
+        sub = tuple(r.stop - r.start for r in region)
+        kind = rng.integers(3)  # 0 random, 1 all fill, 2 mixed with fill and -0.0
+        if dtype.kind == "f":
+            v = rng.normal(size=sub)
+            if kind == 1:
+                v[...] = np.nan
+            elif kind == 2:
+                v[rng.random(sub) < 0.5] = np.nan
+                v[rng.random(sub) < 0.3] = -0.0
+        elif dtype.kind == "b":
+            v = (rng.random(sub) < 0.5) if kind != 1 else np.zeros(sub, bool)
+        else:
+            v = rng.integers(-100, 100, sub).astype(dtype) if kind != 1 else np.zeros(sub,
+                                                                                       dtype)
+        zarr.open_group(ref / STORE, mode="r+", zarr_format=3)["v"][region] = v
+        write_chunk(new, dims, region, {"v": v})
+    _assert_same(ref, new)

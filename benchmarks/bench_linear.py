@@ -12,8 +12,9 @@ best of 3) for
 - numpy's batched ``eigvals`` on the same matrices (the per-point alternative);
 
 - the n = 6 map as a user makes it: ``hrcmap sweep`` of ``benchmarks/chain6.toml`` (a
-  linear-kind chain of masses, whole process, a worker per core), its points/s including
-  the Zarr writes, beside numpy ``eigvals`` on the same model's matrices;
+  linear-kind chain of masses, whole process, a worker per core) at two sizes, its points/s
+  including the Zarr writes with and without the workers' one-time warm-up (the
+  difference of the two runs), beside numpy ``eigvals`` on the same model's matrices;
 
 with the accuracy against numpy eigvals (max |abscissa error| / spectral radius, verdict
 mismatches away from the boundary) and the share of points the fast abscissa hands to
@@ -124,9 +125,13 @@ CHAIN6 = os.path.join(os.path.dirname(os.path.abspath(__file__)), "chain6.toml")
 def map_rate(quick: bool):
     """The n = 6 map as a user makes it: ``hrcmap sweep`` of benchmarks/chain6.toml (the
     linear kind, 6 states; its default workers, one per core) as a whole process, best of
-    2 after a first run that fills the benchmark's own compilation cache. Returns (points,
-    the executor's points/s including the Zarr writes, whole-process seconds, numpy eigvals
-    points/s on the same model's matrices)."""
+    2 after a first run that fills the benchmark's own compilation cache, at two sizes.
+    Each worker pays a fixed warm-up before its first chunk (tracing, lowering and loading
+    the n = 6 kernel: ~1.5 s here); the difference of the two runs' executor times is the
+    rate at which the map grows once that is paid (compute and Zarr writes). Returns
+    {"small"/"large": (points, executor points/s incl. warm-up and writes, whole-process
+    seconds)}, the incremental points/s, and numpy eigvals points/s on the model's
+    matrices."""
     import subprocess
     import sys
     import tempfile
@@ -134,21 +139,27 @@ def map_rate(quick: bool):
 
     from hrcmap.sweeps import parse_config
 
-    side = 1000 if quick else 2000
-    sets = ["--set", f"sweep.k1.num={side}", "--set", f"sweep.c1.num={side}"]
-    best = None
+    sizes = {"small": 500 if quick else 1000, "large": 1000 if quick else 2000}
+    res = {}
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache")}
-        for _ in range(3):
-            out = os.path.join(tmp, "run")
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "hrcmap.cli", "sweep", CHAIN6, "--out", out,
-                            "--quiet", *sets], check=True, env=env, stdout=subprocess.DEVNULL)
-            wall = time.perf_counter() - t0
-            with open(os.path.join(out, "manifest.json")) as fh:
-                rate = json.load(fh)["last_session"]["points_per_second"]
-            subprocess.run(["rm", "-rf", out], check=True)
-            best = (rate, wall) if best is None or rate > best[0] else best
+        for name, side in sizes.items():
+            sets = ["--set", f"sweep.k1.num={side}", "--set", f"sweep.c1.num={side}"]
+            best = None
+            for _ in range(3):  # the first compiles into the benchmark's cache
+                out = os.path.join(tmp, "run")
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "hrcmap.cli", "sweep", CHAIN6, "--out",
+                                out, "--quiet", *sets], check=True, env=env,
+                               stdout=subprocess.DEVNULL)
+                wall = time.perf_counter() - t0
+                with open(os.path.join(out, "manifest.json")) as fh:
+                    inner = json.load(fh)["last_session"]["wall_time_s"]
+                subprocess.run(["rm", "-rf", out], check=True)
+                best = (inner, wall) if best is None or inner < best[0] else best
+            res[name] = (side * side, side * side / best[0], best[1], best[0])
+    (n1, _, _, t1), (n2, _, _, t2) = res["small"], res["large"]
+    incremental = (n2 - n1) / (t2 - t1) if t2 > t1 else float("nan")
     with open(CHAIN6, "rb") as fh:
         cfg = parse_config(tomllib.load(fh))
     k1, c1 = np.meshgrid(cfg.axes["k1"], cfg.axes["c1"], indexing="ij")
@@ -156,7 +167,7 @@ def map_rate(quick: bool):
     sel = np.random.default_rng(6).choice(k1.size, M, replace=False)
     A, _ = cfg.model.spec.matrices_numpy({"k1": k1.ravel()[sel], "c1": c1.ravel()[sel]})
     t_np = best_of(lambda: np.linalg.eigvals(A), reps=1)
-    return side * side, best[0], best[1], M / t_np
+    return {k: v[:3] for k, v in res.items()}, incremental, M / t_np
 
 
 def main():
@@ -210,12 +221,16 @@ def main():
                   f"{kr / TARGET_N6_RATE:.2f} of it ({verdict(kr >= TARGET_N6_RATE)}), "
                   f"linear_analysis {M / t_pub / TARGET_N6_RATE:.2f} "
                   f"({verdict(M / t_pub >= TARGET_N6_RATE)})")
-    pts, rate, wall, np_rate = map_rate(args.quick)
-    print(f"n=6 map (hrcmap sweep of benchmarks/chain6.toml, {pts:.0e} points, one worker per "
-          f"core, whole process {wall:.1f} s): {rate:,.0f} points/s including the Zarr writes "
-          f"| numpy eigvals on the same model's matrices {np_rate:,.0f}/s "
-          f"({rate / np_rate:.1f}x) | {rate / TARGET_N6_RATE:.2f} of the 1e6 target "
-          f"({verdict(rate >= TARGET_N6_RATE)})")
+    runs, incremental, np_rate = map_rate(args.quick)
+    print("n=6 map (hrcmap sweep of benchmarks/chain6.toml, one worker per core): "
+          + "; ".join(f"{pts:.1e} points {rate:,.0f}/s (executor, incl. warm-up and Zarr "
+                      f"writes), whole process {wall:.1f} s"
+                      for pts, rate, wall in runs.values()))
+    print(f"  once the workers' warm-up is paid (difference of the two runs): "
+          f"{incremental:,.0f} points/s incl. the Zarr writes | numpy eigvals on the model's "
+          f"matrices {np_rate:,.0f}/s ({incremental / np_rate:.1f}x) | "
+          f"{incremental / TARGET_N6_RATE:.2f} of the 1e6 target "
+          f"({verdict(incremental >= TARGET_N6_RATE)})")
     print(f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after")
 
 

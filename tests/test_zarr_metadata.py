@@ -261,3 +261,22 @@ def test_direct_chunk_writes_match_zarr_on_random_layouts(tmp_path_factory, data
         zarr.open_group(ref / STORE, mode="r+", zarr_format=3)["v"][region] = v
         write_chunk(new, dims, region, {"v": v})
     _assert_same(ref, new)
+
+
+def test_part_of_a_chunk_is_merged_by_zarr(tmp_path):
+    """A region that is part of a chunk inside the grid is not a whole chunk: it goes
+    through zarr, which keeps the rest of the chunk's stored values."""
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    for run in (ref, new):
+        create_store(run, DIMS, COORDS, CHUNKS, VARIABLES, ATTRS)
+    rng = np.random.default_rng(3)
+    whole = (slice(0, 4), slice(0, 5), slice(0, 1))
+    part = (slice(0, 4), slice(0, 2), slice(0, 1))  # starts on the chunk, ends inside it
+    first, second = _chunk_values(rng, (4, 5, 1)), _chunk_values(rng, (4, 2, 1))
+    for region, values in ((whole, first), (part, second)):
+        _zarr_write(ref, region, values)
+        write_chunk(new, DIMS, region, values)
+    _assert_same(ref, new)
+    got = open_store(new)["switches"].values[:4]
+    np.testing.assert_array_equal(got[:, :2], second["switches"])
+    np.testing.assert_array_equal(got[:, 2:], first["switches"][:, 2:])

@@ -147,8 +147,8 @@ def _local_layout(array_dir):
 
 
 def _parse_layout(text: str):
-    """(chunk shape, dtype, fill value, chunk key separator, blosc encoder or None) of an
-    array whose chunks are plain little-endian bytes, optionally blosc-compressed, in a
+    """(array shape, chunk shape, dtype, fill value, chunk key separator, blosc encoder or
+    None) of an array whose chunks are plain little-endian bytes, optionally blosc-compressed, in a
     regular grid with zarr's default chunk keys; None for anything else (zarr writes it)."""
     import json
 
@@ -184,7 +184,7 @@ def _parse_layout(text: str):
         return None
     shape = tuple(grid["configuration"]["chunk_shape"])
     sep = (keys.get("configuration") or {}).get("separator", "/")
-    return shape, dtype, np.asarray(fill, dtype=dtype), sep, blosc
+    return tuple(m["shape"]), shape, dtype, np.asarray(fill, dtype=dtype), sep, blosc
 
 
 def _all_fill(chunk: np.ndarray, fill: np.ndarray) -> bool:
@@ -216,15 +216,17 @@ def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
     layout = _local_layout(array_dir)
     if layout is None:
         return False
-    shape, dtype, fill, sep, blosc = layout
+    full, shape, dtype, fill, sep, blosc = layout
     value = np.asarray(value)
     if value.ndim != len(shape) or len(region) != len(shape):
         return False
     index = []
-    for r, c, n in zip(region, shape, value.shape, strict=True):
+    for r, c, n, s in zip(region, shape, value.shape, full, strict=True):
         if r.step not in (None, 1) or r.start is None or r.start % c or r.stop - r.start != n:
             return False
-        if n > c:
+        # a whole chunk, or the rest of the grid at its edge: never part of a chunk
+        # (zarr would merge that with the chunk's stored values)
+        if not (n == c or (n < c and r.stop == s)):
             return False
         index.append(r.start // c)
     if value.shape == shape:

@@ -22,6 +22,7 @@ config binds it) has no parameters; :meth:`Linear.bind` returns one bound to its
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -34,19 +35,14 @@ from .base import ParamSpec
 __all__ = ["Linear"]
 
 
-def _matrices_jit(spec: LinearModelSpec, values):
-    """``spec.matrices`` compiled once per model and batch shape: op by op, the entries
-    of a 6-state model took ~70% of a sweep chunk's time (~450 dispatches a chunk)."""
+@functools.cache
+def _matrices_kernel():
+    """``spec.matrices`` compiled once per model and batch shape (the spec is static,
+    hashed by identity: one per parsed config). Op by op, the entries of a 6-state model
+    took ~70% of a sweep chunk's time (~450 dispatches a chunk)."""
     import jax
 
-    global _MATRICES
-    if _MATRICES is None:
-        # the spec is static, hashed by identity (one per parsed config)
-        _MATRICES = jax.jit(lambda spec, values: spec.matrices(values), static_argnums=0)
-    return _MATRICES(spec, values)
-
-
-_MATRICES = None
+    return jax.jit(lambda spec, values: spec.matrices(values), static_argnums=0)
 
 _MODEL_KEYS = ("states", "A", "b", "x0", "parameters")
 
@@ -82,7 +78,7 @@ class Linear(LinearKind):
     def matrices(self, values):
         used = {k: np.asarray(v, dtype=np.float64) for k, v in values.items()
                 if k in self.spec.parameters}
-        A, b = _matrices_jit(self.spec, used)
+        A, b = _matrices_kernel()(self.spec, used)
         return np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)
 
     def x0(self, values, cfg):

@@ -804,6 +804,17 @@ def _scheduler_answers(client) -> bool:
     return True
 
 
+class _CancelledReconnect:
+    """A logging filter: drops distributed's record of its own reconnection task being
+    cancelled (a client closed after its scheduler was lost), and nothing else."""
+
+    def filter(self, record) -> bool:
+        import asyncio
+
+        exc = record.exc_info[1] if record.exc_info else None
+        return not isinstance(exc, asyncio.CancelledError)
+
+
 def _close_quietly(client) -> None:
     """Close a client whose scheduler is gone without distributed's log tracebacks (its
     reconnection loop logs its own cancellation): the caller reports one line."""
@@ -812,6 +823,11 @@ def _close_quietly(client) -> None:
     names = ["distributed"] + [n for n in logging.root.manager.loggerDict
                                if n.startswith("distributed.")]
     levels = {n: logging.getLogger(n).level for n in names}
+    # The cancelled reconnection task logs from the client's event loop thread, which may
+    # be after close() returns and the levels are back: that record is dropped for good.
+    client_log = logging.getLogger("distributed.client")
+    if not any(isinstance(f, _CancelledReconnect) for f in client_log.filters):
+        client_log.addFilter(_CancelledReconnect())
     try:
         for n in names:
             logging.getLogger(n).setLevel(logging.CRITICAL + 1)

@@ -133,6 +133,23 @@ def test_stray_markers_are_reported_and_removed(config, reference, tmp_path):
     assert_same(reference, run)
 
 
+def test_half_written_chunk_file_of_a_killed_worker_is_removed_by_resume(config, reference,
+                                                                         tmp_path):
+    """A worker killed between writing a chunk file's temporary copy and renaming it
+    leaves ``*.partial`` beside the chunk files (its chunk has no marker): --resume removes
+    it and recomputes the chunk, so the store's files are those of an uninterrupted run."""
+    run = copy_run(reference, tmp_path / "run")
+    target = chunk_file(run, "spectral_abscissa", 4)
+    stale = target.with_name(f"{target.name}.0123456789abcdef.partial")
+    stale.write_bytes(target.read_bytes()[:5])
+    target.unlink()
+    (run / "chunks" / "4.done").unlink()
+    assert sweep(config, run, "--resume").exit_code == 0
+    assert not list((run / "sweep.zarr").rglob("*.partial"))
+    assert tree_digest(run / "sweep.zarr") == tree_digest(reference / "sweep.zarr")
+    assert cli_run("check", run).exit_code == 0
+
+
 def test_legacy_empty_marker_is_not_trusted(config, reference, tmp_path):
     run = copy_run(reference, tmp_path / "run")
     (run / "chunks" / "2.done").write_text("")  # what hrcmap < 0.2 wrote

@@ -43,7 +43,13 @@ from ._runs import (
     write_manifest,
     write_marker,
 )
-from ._zarr import array_layout, create_store, open_store, write_chunk
+from ._zarr import (
+    array_layout,
+    create_store,
+    open_store,
+    remove_partial_writes,
+    write_chunk,
+)
 
 __all__ = ["ChunkPlan", "plan_chunks", "run_sweep", "run_chunk", "check_out_dir",
            "default_workers", "EXECUTORS"]
@@ -259,6 +265,7 @@ def _prepare(out: Path, cfg: SweepConfig, fresh: bool, chunk_points: int | None)
             _init_store(out, cfg, plan)
             manifest.pop("augmented", None)
             manifest.pop("augmenting", None)
+        remove_partial_writes(out)  # a killed worker's half-written chunk file
         _repair_markers(out, cfg, plan, manifest)
         return manifest, plan
     target = chunk_points or cfg.model.chunk_points(cfg)

@@ -125,6 +125,22 @@ def write_chunk(run_dir, dims, region: tuple[slice, ...],
             group[name][region] = value
 
 
+def remove_partial_writes(run_dir) -> int:
+    """Remove the temporary files of chunk writes cut short (a worker killed between
+    :func:`_write_local_chunk`'s write and its rename leaves ``*.partial`` beside the
+    chunk files); the chunk itself is recomputed, its marker being missing.
+
+    **Returns:** how many were removed (0 for a store on object storage, which has none).
+    """
+    loc = location(run_dir)
+    if not loc.is_local or not (loc.path / STORE).is_dir():
+        return 0
+    stale = list((loc.path / STORE).rglob("*.partial"))
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return len(stale)
+
+
 #: Per array folder: (zarr.json's mtime and size, its :func:`_local_layout`).
 _LAYOUTS: dict = {}
 

@@ -205,10 +205,56 @@ def test_vmap_batch_equals_point_by_point():
             assert_allclose(batch[k][i], single[k], rtol=1e-13, atol=1e-15, err_msg=k)
 
 
+@pytest.mark.parametrize("ramps", [False, True])
+def test_exact_run_batched_rule_equals_its_per_point_loop(ramps):
+    """The exact integrator's custom batching rule (one (5, points) array per step) gives
+    the per-point loop's results: every point alone (no vmap) against the batch, with G
+    and K_HR shared by every point (in_axes None) or per point, divergence and its freeze
+    included."""
+    import jax
+
+    from hrcmap.sim import _simulate
+
+    rng = np.random.default_rng(3)
+    m, n_out, dec, dt = 300, 12, 3, 1e-3
+    G = [[rng.uniform(-2e-2, 2e-2, m) for _ in range(4)] for _ in range(4)]
+    G[0][0] = G[0][0] + 0.3 * (rng.random(m) < 0.1)  # some points diverge
+    c = [rng.uniform(-1e-4, 1e-4, m) for _ in range(4)]
+    d = [rng.uniform(-1e-3, 1e-3, m) for _ in range(4)] if ramps else None
+    K_HR, bound = rng.uniform(100, 400, m), 2.0
+    X0 = tuple(rng.uniform(-1, 1, m) for _ in range(4))
+    peak0 = np.abs(K_HR * (X0[0] + X0[1]))
+    run = _simulate._exact_run(n_out, dec, dt, ramps, 4)
+    G_shared = [[g[0] for g in row] for row in G]
+    for shared in (False, True):
+        Gs = G_shared if shared else G
+        K = K_HR[0] if shared else K_HR
+        axes = (None if shared else 0, 0, 0 if ramps else None, None if shared else 0,
+                None, 0, 0)
+        with jax.enable_x64(True):
+            batch = jax.jit(jax.vmap(run, in_axes=axes))(Gs, c, d, K, bound, X0, peak0)
+            for i in range(0, m, 37):
+                def at(x, i=i, lead=True):
+                    return jax.tree_util.tree_map(lambda v: v[i], x) if lead else x
+                one = jax.jit(run)(at(Gs, lead=not shared), at(c),
+                                   at(d) if ramps else None, K if shared else K[i], bound,
+                                   at(X0), peak0[i])
+                for a, b in zip(jax.tree_util.tree_leaves(one),
+                                jax.tree_util.tree_leaves(at(batch)), strict=True):
+                    a, b = np.asarray(a), np.asarray(b)
+                    if ramps:  # FMA contraction may differ between the two fusions
+                        assert_allclose(a, b, rtol=1e-14, atol=1e-300)
+                    else:
+                        assert np.array_equal(a, b, equal_nan=True), (shared, i)
+        div = np.asarray(batch[2])
+        assert div.any() and not div.all()
+
+
 @pytest.mark.parametrize("integrator", ["exact", "rk4"])
 def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
-    """A chunk of several tiles (_simulate.TILE points each, run one after another) gives
-    the bits of the same chunk as one batch, trajectories and divergence included."""
+    """A chunk of several tiles (_simulate.TILE or TILE_EXACT points each, run one after
+    another) gives the bits of the same chunk as one batch, trajectories and divergence
+    included."""
     from hrcmap.sim import _simulate
 
     tile = 64
@@ -219,6 +265,7 @@ def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
     runs = []
     for size in (tile, 10**9):  # tiled, then the whole chunk at once
         monkeypatch.setattr(_simulate, "TILE", size)
+        monkeypatch.setattr(_simulate, "TILE_EXACT", size)
         _simulate._batch_kernel.cache_clear()  # a new jit, traced with this TILE
         runs.append(simulate(p, **kw))
     _simulate._batch_kernel.cache_clear()

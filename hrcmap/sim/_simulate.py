@@ -19,7 +19,9 @@ state is frozen from then on, so nothing overflows; that is a result, never an e
 
 Speed (issue 13): one kernel per batch, compiled with XLA's classic CPU loop emitter, one
 step per loop iteration, the leaves shared by every point held as scalars, and the batch
-run in tiles of :data:`TILE` points (their state stays in cache). Results are
+run in tiles of :data:`TILE` points (their state stays in cache). The exact integrator's
+time loop has its own batching rule (:func:`_exact_run`): a tile of :data:`TILE_EXACT`
+points is one (5, points) array, stepped by one fused kernel per step. Results are
 float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
 them together, so the last bits (about 1e-15 relative) can change with the JAX version or
 with a leaf passed per point rather than shared.
@@ -183,19 +185,124 @@ def _augmented(p: CoupledParams, environment: str):
     return jnp.stack([jnp.stack(r) for r in rows])
 
 
-def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, integrator,
-                    switched, dt, n_steps, decimate, ramps=True,
-                    enabled=(True, True, True, True)):
-    """One point: scan over n_steps // decimate stored samples of `decimate` steps each."""
+def _exact_lin(G, c, d, X, t):
+    """G x + c (+ d t) of one exact step, row by row (the bits both forms of
+    :func:`_exact_run` share: the same operations in the same order)."""
+    lin = [G[i][0] * X[0] + G[i][1] * X[1] + G[i][2] * X[2] + G[i][3] * X[3] + c[i]
+           for i in range(4)]
+    if d is not None:  # static: the ramp term costs as much as the rest of the step
+        lin = [lin[i] + d[i] * t for i in range(4)]
+    return lin
+
+
+@functools.cache
+def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
+    """The exact integrator's time loop: ``f(G, c, d, K_HR, bound, X0, peak0)`` ->
+    ``(X, peak, diverged, t_diverged, samples)``.
+
+    `n_out` stored samples of `decimate` steps X <- X + (G X + c (+ d t)), the peak |F|
+    after each step, and per sample the divergence check of :func:`_simulate_point` (a
+    sample with a component beyond `bound` or non-finite keeps the last good state and
+    peak from then on); `samples` holds the first `states` state components per sample.
+
+    Per point it is a loop over four scalars. Under ``vmap`` (:func:`jax.custom_batching.
+    custom_vmap`) a batch runs as one (5, points) array [x_R, x_H, v_R, v_H, peak] with the
+    points contiguous: per step one fused kernel and one copy of the array, where XLA made
+    five kernels and four copies of the vmapped loop, and a tile of :data:`TILE_EXACT`
+    points stays in the first-level cache (issue 13). Both forms do the same operations in
+    the same order (bit for bit without ramps; with them XLA may contract a*b + c into a
+    fused multiply-add in one form and not the other: ~1e-15 relative)."""
+
+    def per_point(G, c, d, K_HR, bound, X0, peak0):
+        def one(k, carry):
+            X, peak = carry
+            lin = _exact_lin(G, c, d if ramps else None, X, k * dt)
+            X = tuple(X[i] + lin[i] for i in range(4))
+            return X, jnp.maximum(peak, jnp.abs(coupling_force(X[0], X[1], K_HR)))
+
+        def sample(carry, j):
+            X, peak, div, t_div = carry
+            Xn, pk = jax.lax.fori_loop(0, decimate, lambda i, c: one(j * decimate + i, c),
+                                       (X, peak))
+            # |x| <= bound is False for NaN and infinities too.
+            ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
+            newly = (~div) & (~ok)
+            div = div | newly
+            X = tuple(jnp.where(div, o, n) for o, n in zip(X, Xn, strict=True))
+            peak = jnp.where(div, peak, pk)
+            t_div = jnp.where(newly, (j + 1) * decimate * dt, t_div)
+            return (X, peak, div, t_div), X[:states]
+
+        carry0 = (tuple(X0), peak0, jnp.asarray(False), jnp.asarray(jnp.nan))
+        (X, peak, div, t_div), rec = jax.lax.scan(sample, carry0, jnp.arange(n_out))
+        return X, peak, div, t_div, rec
+
+    run = jax.custom_batching.custom_vmap(per_point)
+
+    @run.def_vmap
+    def batched(size, in_batched, G, c, d, K_HR, bound, X0, peak0):
+        def full(x, b):  # a leaf shared by every point, as a row of the batch
+            return x if b else jnp.broadcast_to(x, (size,))
+
+        def rows(xs, bs):  # (len(xs), size): one row per component
+            return jnp.stack([full(x, b) for x, b in zip(xs, bs, strict=True)])
+
+        Gc = [rows([G[i][j] for i in range(4)], [in_batched[0][i][j] for i in range(4)])
+              for j in range(4)]
+        cc = rows(c, in_batched[1])
+        dd = rows(d, in_batched[2]) if ramps else None
+
+        def advance(k, Z):  # one step of the (5, points) state
+            lin = Gc[0] * Z[0] + Gc[1] * Z[1] + Gc[2] * Z[2] + Gc[3] * Z[3] + cc
+            if ramps:
+                lin = lin + dd * (k * dt)
+            new = Z[:4] + lin
+            return new, jnp.maximum(Z[4], jnp.abs(coupling_force(new[0], new[1], K_HR)))
+
+        def one(k, Z):
+            new, peak = advance(k, Z)
+            return jnp.concatenate([new, peak[None]])
+
+        def sample(carry, j):
+            Z, div, t_div = carry
+            Zn = jax.lax.fori_loop(0, decimate, lambda i, Z: one(j * decimate + i, Z), Z)
+            ok = functools.reduce(jnp.logical_and, [jnp.abs(Zn[i]) <= bound for i in range(4)])
+            newly = (~div) & (~ok)
+            div = div | newly
+            Z = jnp.where(div, Z, Zn)
+            t_div = jnp.where(newly, (j + 1) * decimate * dt, t_div)
+            return (Z, div, t_div), (Z[0] if states == 1 else Z[:states])
+
+        carry0 = (rows([*X0, peak0], [*in_batched[5], in_batched[6]]),
+                  jnp.zeros(size, bool), jnp.full(size, jnp.nan))
+        (Z, div, t_div), rec = jax.lax.scan(sample, carry0, jnp.arange(n_out))
+        # (n_out, size) -> (size, n_out)
+        rec = (rec.T,) if states == 1 else tuple(rec[:, i].T for i in range(states))
+        out = ((Z[0], Z[1], Z[2], Z[3]), Z[4], div, t_div, rec)
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return run
+
+
+def _exact_terms(p: CoupledParams, environment, dt, ramps):
+    """(G, c, d) of one point's exact step X <- X + G X + c + d t (G 4x4 nested lists)."""
+    G = _zoh_rows(_augmented(p, environment), dt)
+    # References ramp linearly, so their contribution over a step is c + d t.
+    zr = (p.x_Rr, p.x_Hr, p.v_Rr, p.v_Hr, 1.0)
+    c = [sum(G[i][4 + j] * zr[j] for j in range(5)) for i in range(4)]
+    d = [G[i][4] * p.v_Rr + G[i][5] * p.v_Hr for i in range(4)] if ramps else None
+    return [r[:4] for r in G], c, d
+
+
+def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, environment,
+                    integrator, switched, dt, n_steps, decimate, ramps=True,
+                    enabled=(True, True, True, True), trajectory=True):
+    """One point: scan over n_steps // decimate stored samples of `decimate` steps each
+    (`terms`: the exact step's :func:`_exact_terms`, computed here when None)."""
     bound = rules.diverge_bound
     x_Rr0, x_Hr0 = p.x_Rr, p.x_Hr
-
-    if integrator == "exact":
-        G = _zoh_rows(_augmented(p, environment), dt)
-        # References ramp linearly, so their contribution over a step is c + d t.
-        zr = (x_Rr0, x_Hr0, p.v_Rr, p.v_Hr, 1.0)
-        c = [sum(G[i][4 + j] * zr[j] for j in range(5)) for i in range(4)]
-        d = [G[i][4] * p.v_Rr + G[i][5] * p.v_Hr for i in range(4)] if ramps else None
+    if integrator == "exact" and terms is None:
+        terms = _exact_terms(p, environment, dt, ramps)
 
     def refs(t, sup):
         x_Rr = reference(sup, t, x_Rr0, p.v_Rr, rules) if switched else x_Rr0 + p.v_Rr * t
@@ -216,13 +323,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
                                        environment)
         return (v_R, v_H, a_R, a_H)
 
-    def step(t, X, sup, th=None):
-        if integrator == "exact":
-            lin = [G[i][0] * X[0] + G[i][1] * X[1] + G[i][2] * X[2] + G[i][3] * X[3] + c[i]
-                   for i in range(4)]
-            if ramps:  # static: the ramp term costs as much as the rest of the step
-                lin = [lin[i] + d[i] * t for i in range(4)]
-            return tuple(X[i] + lin[i] for i in range(4))
+    def step(t, X, sup, th=None):  # RK4 (the exact map is _exact_run's)
         # The controller samples theta (and so its gains) at the step start and holds them
         # over the step, like the supervisor's decision: a digital controller's ZOH.
         K = gains(th)
@@ -281,7 +382,20 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
     F0, _ = forces(X0)
     carry0 = (X0, sup0, jnp.abs(F0), jnp.asarray(False), jnp.asarray(jnp.nan))
     n_out = n_steps // decimate
-    (X, sup, peak, div, t_div), rec = jax.lax.scan(outer, carry0, jnp.arange(n_out))
+    if integrator == "exact":  # the same loop, batched as one array per tile: _exact_run
+        run = _exact_run(n_out, decimate, dt, ramps, 4 if trajectory else 1)
+        X, peak, div, t_div, xs = run(*terms, p.K_HR, bound, X0, carry0[2])
+        sup = sup0
+        t = (jnp.arange(n_out) + 1) * decimate * dt
+        if trajectory:  # what `outer` records, from the stored states
+            F, F_E = forces(xs)
+            one = jnp.ones(n_out)
+            rec = (*xs, F, F_E, one * jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf),
+                   jnp.broadcast_to(sup[0].astype(jnp.int8), (n_out,)), refs(t, sup)[0])
+        else:
+            rec = xs
+    else:
+        (X, sup, peak, div, t_div), rec = jax.lax.scan(outer, carry0, jnp.arange(n_out))
     F_fin, _ = forces(X)
     # Settling on the stored samples, relative to the final value.
     xs = jnp.concatenate([jnp.reshape(X0[0], (1,)), rec[0]])
@@ -301,7 +415,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, *, environment, in
         "diverged": div,
         "t_diverged": t_div,
     }
-    traj = dict(zip(TRAJECTORY_VARIABLES, rec, strict=True))
+    traj = dict(zip(TRAJECTORY_VARIABLES, rec, strict=True)) if trajectory else None
     return out, traj
 
 
@@ -313,29 +427,38 @@ def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt,
                          decimate, trajectory, ramps, enabled, varying):
     fn = functools.partial(_simulate_point, environment=environment, integrator=integrator,
                            switched=switched, dt=dt, n_steps=n_steps, decimate=decimate,
-                           ramps=ramps, enabled=enabled)
+                           ramps=ramps, enabled=enabled, trajectory=trajectory)
     # Leaves that are the same for every point stay scalars: the step reads only what
     # varies (two gains in a K_Rp x K_Rf map instead of some thirty arrays).
     axes = [type(tree)(**{k: 0 if pre + k in varying else None for k in tree.as_dict()})
             for pre, tree in (("p.", p), ("r.", rules))]
-    batch = jax.vmap(fn, in_axes=(*axes, 0))
+    batch = jax.vmap(fn, in_axes=(*axes, 0, 0))
     n = X0.shape[0]
-    if n <= TILE or n % TILE:
-        out, traj = batch(p, rules, X0)
+    terms = None
+    if integrator == "exact":
+        # The step's matrices for the whole batch at once, before the tiles: expm is a few
+        # dozen small kernels per loop pass, paid once per chunk rather than once per tile.
+        terms = jax.vmap(lambda q: _exact_terms(q, environment, dt, ramps),
+                         in_axes=(axes[0],), axis_size=n)(p)
+    size = TILE_EXACT if integrator == "exact" else TILE
+    if n <= size or n % size:
+        out, traj = batch(p, rules, X0, terms)
     else:
-        # Tiles of TILE points, one after another, each through the whole time loop: the
+        # Tiles of `size` points, one after another, each through the whole time loop: the
         # state and the step's temporaries stay in cache (per point the same arithmetic).
-        def split(tree, pre):  # the varying leaves, as (tiles, TILE)
-            return {k: v.reshape((n // TILE, TILE)) for k, v in tree.as_dict().items()
+        def split(tree, pre):  # the varying leaves, as (tiles, size)
+            return {k: v.reshape((n // size, size)) for k, v in tree.as_dict().items()
                     if pre + k in varying}
 
         def tile(args):
-            pk, rk, x = args
+            pk, rk, x, tm = args
             return batch(type(p)(**{**p.as_dict(), **pk}),
-                         type(rules)(**{**rules.as_dict(), **rk}), x)
+                         type(rules)(**{**rules.as_dict(), **rk}), x, tm)
 
         out, traj = jax.lax.map(tile, (split(p, "p."), split(rules, "r."),
-                                       X0.reshape((n // TILE, TILE) + X0.shape[1:])))
+                                       X0.reshape((n // size, size) + X0.shape[1:]),
+                                       jax.tree_util.tree_map(
+                                           lambda v: v.reshape((n // size, size)), terms)))
         out, traj = jax.tree_util.tree_map(lambda v: v.reshape((n,) + v.shape[2:]), (out, traj))
     return (out, traj) if trajectory else (out, None)
 
@@ -344,6 +467,12 @@ def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt,
 #: the 2-core machine, 2048-point tiles ran the exact map ~1.15x and RK4 ~1.4x faster per
 #: core than 16384 points at once.
 TILE = 2048
+#: The exact map's tile (:func:`_exact_run`): the rows a step reads (G, c, the state, the
+#: peak: about 30 rows of 1 KiB) of 128 points stay in the first-level data cache. Measured
+#: on the 2-core machine (one core, 4096 points x 1000 steps, one sample kept per 1000
+#: steps): 2.0-2.2e8 point-steps/s at 128 points, 1.8-1.9e8 at 256, 1.2-1.5e8 at 512-2048
+#: (rows a multiple of 4 KiB apart share cache sets; padded to break that, still ~1.4e8).
+TILE_EXACT = 128
 
 
 @functools.cache

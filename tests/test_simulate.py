@@ -205,8 +205,8 @@ def test_vmap_batch_equals_point_by_point():
             assert_allclose(batch[k][i], single[k], rtol=1e-13, atol=1e-15, err_msg=k)
 
 
-@pytest.mark.parametrize("ramps", [False, True])
-def test_exact_run_batched_rule_equals_its_per_point_loop(ramps):
+@pytest.mark.parametrize("ramps,dec", [(False, 3), (True, 3), (False, 4), (True, 4)])
+def test_exact_run_batched_rule_equals_its_per_point_loop(ramps, dec):
     """The exact integrator's custom batching rule (one (5, points) array per step) gives
     the per-point loop's results: every point alone (no vmap) against the batch, with G
     and K_HR shared by every point (in_axes None) or per point, divergence and its freeze
@@ -216,7 +216,7 @@ def test_exact_run_batched_rule_equals_its_per_point_loop(ramps):
     from hrcmap.sim import _simulate
 
     rng = np.random.default_rng(3)
-    m, n_out, dec, dt = 300, 12, 3, 1e-3
+    m, n_out, dt = 300, 12, 1e-3  # dec = 4: the rule's two-steps-a-pass loop
     G = [[rng.uniform(-2e-2, 2e-2, m) for _ in range(4)] for _ in range(4)]
     G[0][0] = G[0][0] + 0.3 * (rng.random(m) < 0.1)  # some points diverge
     c = [rng.uniform(-1e-4, 1e-4, m) for _ in range(4)]

@@ -263,9 +263,15 @@ def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
             new, peak = advance(k, Z)
             return jnp.concatenate([new, peak[None]])
 
+        # Two steps per loop pass where the sample's steps pair up: 5-8 % faster from 4
+        # steps a sample on (one loop-carried copy per two steps); slower at 2 and at odd
+        # counts, where XLA peels the remainder.
+        unroll = 2 if decimate % 2 == 0 and decimate >= 4 else 1
+
         def sample(carry, j):
             Z, div, t_div = carry
-            Zn = jax.lax.fori_loop(0, decimate, lambda i, Z: one(j * decimate + i, Z), Z)
+            Zn = jax.lax.fori_loop(0, decimate, lambda i, Z: one(j * decimate + i, Z), Z,
+                                   unroll=unroll)
             ok = functools.reduce(jnp.logical_and, [jnp.abs(Zn[i]) <= bound for i in range(4)])
             newly = (~div) & (~ok)
             div = div | newly

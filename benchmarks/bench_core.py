@@ -499,16 +499,19 @@ def bench_workers(quick: bool):
     kernels, ~0.3-0.6 s here, and reads them from the compilation cache), on top of the
     parent's start-up; on the scale section's sweeps (1e6-4e6 analysis points, 32768
     simulated points of 2 s) that cost is as large as the compute. Here: an analysis-only
-    map of 8e6 points and a simulated map of 65536 points x 5000 steps, each as one worker
-    pinned to one CPU (what a second core is measured against) and as `cores` workers,
-    alternated, best of 2; the executor's own wall time (manifest) and the whole process.
+    map of 3.2e7 points and a simulated map of 65536 points x 25000 steps (about 10 and 7
+    s on one core of the 2-core machine; at 8e6 points and 5000 steps, the sizes before
+    the exact integrator got faster, the start-up was still a fifth of one worker's
+    time), each as one worker pinned to one CPU (what a second core is measured against)
+    and as `cores` workers, alternated, best of 2; the executor's own wall time
+    (manifest) and the whole process. ``--quick``: 2e6 points, 16384 points x 2000 steps.
     """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     one = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     res = {"cores": cores, "load_before": os.getloadavg(),
            "machine_parallelism": [_machine_parallelism(cores)]}
-    side = 1414 if quick else 2828
-    a, b, dur = (128, 128, 2.0) if quick else (256, 256, 5.0)
+    side = 1414 if quick else 5657
+    a, b, dur = (128, 128, 2.0) if quick else (256, 256, 25.0)
     cases = {"analysis": (_GRID.format(a=side, b=side, sim=""), side * side, []),
              "simulated": (_GRID.format(a=a, b=b, sim=f"[simulate]\nduration = {dur}\n"
                                                      "dt = 0.001\n"), a * b,

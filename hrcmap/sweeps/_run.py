@@ -778,7 +778,7 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
         if fut.status == "cancelled":
             _lost_scheduler(client, address, out, plan)
         try:
-            points += fut.result()
+            points += _result(fut, client, address, out, plan)
         except (KilledWorker, NoValidWorkerError, NoWorkerError) as exc:
             _close_quietly(client)
             why = ("was lost with every worker that ran it (see the workers' logs, e.g. for "
@@ -788,6 +788,28 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                                          f"in {out}: rerun with --resume") from None
         bar.update(1)
     return points
+
+
+def _result(fut, client, address, out, plan):
+    """A finished future's result, never waiting longer than the scheduler lives: the
+    value sits on the worker that ran the task and is fetched through the scheduler, so a
+    scheduler that hangs after the task finished (stopped, its event loop blocked) would
+    keep ``fut.result()`` waiting for ever, and one killed during that fetch breaks it."""
+    from distributed.comm.core import CommClosedError
+
+    if fut.status == "error":  # the task's own exception, held here: nothing to fetch
+        return fut.result()
+    wait = _seconds("distributed.comm.timeouts.connect")
+    while True:
+        try:
+            return fut.result(timeout=wait)
+        except CommClosedError:  # the scheduler went away while the value was fetched
+            _lost_scheduler(client, address, out, plan)
+        except TimeoutError:
+            if client.status != "running":
+                _lost_scheduler(client, address, out, plan)
+            if not _scheduler_answers(client):
+                _lost_scheduler(client, address, out, plan, "got no answer from")
 
 
 def _seconds(key: str) -> float:

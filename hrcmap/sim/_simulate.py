@@ -186,8 +186,9 @@ def _augmented(p: CoupledParams, environment: str):
 
 
 def _exact_lin(G, c, d, X, t):
-    """G x + c (+ d t) of one exact step, row by row (the bits both forms of
-    :func:`_exact_run` share: the same operations in the same order)."""
+    """G x + c (+ d t) of one exact step of one point, row by row (:func:`_exact_run`'s
+    per-point form; its batching rule does the same operations in the same order on
+    (4, points) rows)."""
     lin = [G[i][0] * X[0] + G[i][1] * X[1] + G[i][2] * X[2] + G[i][3] * X[3] + c[i]
            for i in range(4)]
     if d is not None:  # static: the ramp term costs as much as the rest of the step
@@ -395,8 +396,8 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
         t = (jnp.arange(n_out) + 1) * decimate * dt
         if trajectory:  # what `outer` records, from the stored states
             F, F_E = forces(xs)
-            one = jnp.ones(n_out)
-            rec = (*xs, F, F_E, one * jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf),
+            theta = jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf)
+            rec = (*xs, F, F_E, jnp.broadcast_to(theta, (n_out,)),
                    jnp.broadcast_to(sup[0].astype(jnp.int8), (n_out,)), refs(t, sup)[0])
         else:
             rec = xs

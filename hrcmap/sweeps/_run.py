@@ -767,13 +767,9 @@ def _execute_dask(out, cfg, plan, todo, client, bar) -> int:
                 heard = time.monotonic()
                 break
             except queue.Empty:
-                # A future submitted while the client was already reconnecting is never
-                # cancelled: the client's state is the ground truth.
-                if client.status != "running":
-                    _lost_scheduler(client, address, out, plan)
-                if time.monotonic() - heard > ping_after:
-                    if not _scheduler_answers(client):
-                        _lost_scheduler(client, address, out, plan, "got no answer from")
+                ping = time.monotonic() - heard > ping_after
+                _require_scheduler(client, address, out, plan, ping)
+                if ping:
                     heard = time.monotonic()
         if fut.status == "cancelled":
             _lost_scheduler(client, address, out, plan)
@@ -806,10 +802,17 @@ def _result(fut, client, address, out, plan):
         except CommClosedError:  # the scheduler went away while the value was fetched
             _lost_scheduler(client, address, out, plan)
         except TimeoutError:
-            if client.status != "running":
-                _lost_scheduler(client, address, out, plan)
-            if not _scheduler_answers(client):
-                _lost_scheduler(client, address, out, plan, "got no answer from")
+            _require_scheduler(client, address, out, plan, ping=True)
+
+
+def _require_scheduler(client, address, out, plan, ping: bool) -> None:
+    """The one-line :class:`RunError` when the client has lost its scheduler (a future
+    submitted while the client was already reconnecting is never cancelled: the client's
+    state is the ground truth) or, with `ping`, when the scheduler does not answer."""
+    if client.status != "running":
+        _lost_scheduler(client, address, out, plan)
+    if ping and not _scheduler_answers(client):
+        _lost_scheduler(client, address, out, plan, "got no answer from")
 
 
 def _seconds(key: str) -> float:

@@ -51,6 +51,43 @@ def test_spectral_abscissa_of_any_quartic(coeffs):
     assert ours == pytest.approx(roots.real.max(), abs=2e-4 * (1 + np.abs(roots).max()))
 
 
+def test_vector_cube_root_is_within_3_ulp_of_libm():
+    import jax
+
+    from hrcmap.analysis._stability import _cbrt
+
+    rng = np.random.default_rng(8)
+    x = rng.standard_normal(200_000) * 10.0 ** rng.uniform(-307, 307, 200_000)
+    x = x[np.abs(x) >= np.finfo(float).tiny]
+    exact = [8.0, -27.0, 0.125, 1.0, -1.0]
+    edges = [1.7e308, -2.3e-308, 2.0, 3.0]
+    special = [0.0, -0.0, np.inf, -np.inf, np.nan, 5e-324, -1e-310]
+    with jax.enable_x64(True):
+        ours, ex, ed, sp = (np.asarray(jax.jit(_cbrt)(np.asarray(v)))
+                            for v in (x, exact, edges, special))
+    ref = np.cbrt(x)
+    assert (np.abs(ours - ref) <= 3 * np.spacing(np.abs(ref))).all()
+    assert np.array_equal(np.signbit(ours), np.signbit(x))
+    assert np.array_equal(ex, [2.0, -3.0, 0.5, 1.0, -1.0])
+    assert_allclose(ed, np.cbrt(edges), rtol=1e-15)
+    # zero and infinities as given, NaN stays NaN, subnormals flush to a signed zero
+    assert np.array_equal(sp[[0, 1, 2, 3, 5, 6]], [0.0, -0.0, np.inf, -np.inf, 0.0, -0.0])
+    assert np.isnan(sp[4]) and np.array_equal(np.signbit(sp[[0, 1, 5, 6]]), [0, 1, 0, 1])
+
+
+def test_cos_of_a_third_of_arccos_matches_numpy_on_minus_one_to_one():
+    import jax
+
+    from hrcmap.analysis._stability import _cos_acos_third
+
+    x = np.concatenate([np.linspace(-1.0, 1.0, 100_001), [-1.0 + 1e-15, 1.0 - 1e-15]])
+    with jax.enable_x64(True):
+        ours = np.asarray(jax.jit(_cos_acos_third)(x))
+    ref = np.cos(np.arccos(x) / 3.0)
+    assert np.abs(ours - ref).max() <= 4e-16
+    assert ours[0] == pytest.approx(0.5, abs=4e-16) and ours[-3] == pytest.approx(1.0, abs=4e-16)
+
+
 def _rightmost_eig(p):
     ev = np.linalg.eigvals(system_matrices(p)[0])
     return ev[np.argmax(ev.real)], np.sort(ev.real)

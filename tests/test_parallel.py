@@ -311,10 +311,11 @@ def test_ctrl_c_stops_at_once_says_one_line_and_resume_completes(reference, tmp_
     proc = cli_process(out, log, jax_cache, "--workers", 2, mode="pause", wait=False,
                        session=True)
     deadline = time.monotonic() + 300
-    while not ((log / "hang-1").exists() and (out / "chunks" / "0.done").exists()):
+    hung = log / "hang-1"  # its pid is written just after the file is made
+    while not (hung.exists() and hung.read_text() and (out / "chunks" / "0.done").exists()):
         assert time.monotonic() < deadline and proc.poll() is None, "chunks never ran"
         time.sleep(0.05)
-    paused = int((log / "hang-1").read_text())
+    paused = int(hung.read_text())
     os.killpg(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)  # not the paused chunk's 600 s
     lines = [ln for ln in (stdout + stderr).splitlines() if ln.strip()]

@@ -342,7 +342,14 @@ def test_dask_workers_that_do_not_share_the_run_fail_loudly(config, tmp_path, mo
         if cid % 3 == 0:
             return real(run_dir, raw, chunks, cid)
         if not elsewhere.exists():
-            shutil.copytree(run_dir, elsewhere)
+            # Whole before any chunk uses it: Dask runs chunks on threads, and one that
+            # saw a half-made copy wrote through zarr into an array not copied yet.
+            part = tmp_path / f"copy-{cid}"
+            shutil.copytree(run_dir, part)
+            try:
+                os.rename(part, elsewhere)
+            except OSError:  # another thread's copy is there
+                shutil.rmtree(part)
         return real(elsewhere, raw, chunks, cid)
 
     monkeypatch.setattr(_run, "run_chunk", misplaced)

@@ -154,3 +154,21 @@ def test_lazy_registry_and_analysis_api():
 
     assert an.certify_points is certify_points
     assert set(an.__all__) <= set(dir(an)) | set(an._LAZY)
+
+
+def test_a_cache_folder_of_the_users_own_keeps_the_kernels(tmp_path):
+    """JAX caches only programs that took >= 1 s to compile unless told otherwise; the
+    command line lowers that for its kernels also when the user names the cache folder,
+    or every worker compiled them again on every run."""
+    from helpers import SMALL_SWEEP
+
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(SMALL_SWEEP)
+    cache = tmp_path / "own-cache"
+    env = {k: v for k, v in os.environ.items()
+           if k != "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"}
+    env["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+    subprocess.run([sys.executable, "-m", "hrcmap.cli", "sweep", str(cfg), "--out",
+                    str(tmp_path / "run"), "--quiet"], cwd=ROOT, env=env, check=True,
+                   capture_output=True)
+    assert cache.is_dir() and any(cache.iterdir())

@@ -174,8 +174,14 @@ def test_local_chunk_writes_are_zarrs_bytes(tmp_path, monkeypatch):
                      "stable": np.ones((3, 5, 1), bool)})]
     for i, (region, values) in enumerate(steps):
         _zarr_write(ref, region, values)
-        write_chunk(new, DIMS, region, values)
+        written = write_chunk(new, DIMS, region, values)
         _assert_same(ref, new)
+        # what write_chunk answers is each file's bytes (None: not stored), for checksums
+        key = "/".join(["c", *(str(r.start // c) for r, c in zip(region, CHUNKS, strict=True))])
+        assert set(written) == set(values)
+        for name, data in written.items():
+            path = new / STORE / name / key
+            assert (data is None and not path.exists()) or data == path.read_bytes()
         if i == 2:
             assert not any(k.endswith("c/0/0/0") for k in _files(new) if "/zarr.json" not in k)
     ds = open_store(new)

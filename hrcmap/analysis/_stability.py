@@ -9,7 +9,9 @@ are far slower on CPU. The characteristic polynomial of A = [[0, I], [-S, -D]] i
 
 and the quartic is Hurwitz iff a1, a3, a4 > 0, Delta2 = a1 a2 - a3 > 0 and
 Delta3 = a3 Delta2 - a1^2 a4 > 0 (Routh-Hurwitz). The spectral abscissa comes from the
-real factorisation of the quartic into two quadratics (Ferrari), polished by Newton steps.
+real factorisation of the quartic into two quadratics (Ferrari), polished by Newton steps;
+its cube roots and cosine are vector arithmetic (:func:`_cbrt`, :func:`_cos_acos_third`),
+which XLA:CPU runs ~5x faster than the scalar libm calls of ``jnp.cbrt`` and ``jnp.cos``.
 
 Three different questions get three different variables (model.md §1.3):
 
@@ -109,16 +111,62 @@ def hurwitz(a1, a2, a3, a4):
     return stable, d2, d3
 
 
+def _cbrt(x):
+    """Real cube root, to 3 ulp: XLA:CPU calls libm's scalar ``cbrt`` for jnp.cbrt (~15 ns
+    a value here), this is vector arithmetic (~4 ns). fdlibm's first guess from the high
+    word (5 %), scaled by the power of two s ~ 1/guess (exact), so that t^3 stays in range
+    for any input; two Halley steps and a Newton step. Zero, inf and NaN are returned as
+    given, and a subnormal gives zero (XLA:CPU's arithmetic flushes subnormals; its cube
+    root would be a normal number).
+    """
+    ax = jnp.abs(x)
+    hi = (jax.lax.bitcast_convert_type(ax, jnp.int64) >> 32).astype(jnp.int32)
+    hi = (hi.astype(jnp.float64) * (1.0 / 3.0)).astype(jnp.int32) + 715094163
+    bits = hi.astype(jnp.int64) << 32
+    s = jax.lax.bitcast_convert_type((2046 << 52) - (bits & (2047 << 52)), jnp.float64)
+    t = jax.lax.bitcast_convert_type(bits, jnp.float64) * s
+    y = ax * s * s * s  # in [1/8, 8): no s^3, which can overflow
+    for _ in range(2):
+        t3 = t * t * t
+        t = t * (t3 + 2.0 * y) / (2.0 * t3 + y)
+    t = (t - (t - y / (t * t)) / 3.0) / s
+    t = jnp.where(ax < 2.0**-1022, 0.0, jnp.where(jnp.isfinite(ax), t, ax))
+    return jnp.copysign(t, x)
+
+
+#: cos(2 acos(u) / 3) on u in [0, 1] as a polynomial in 2 u - 1 (Chebyshev interpolation
+#: of degree 18 in 50-digit arithmetic, converted to powers; error below 0.51 ulp). The
+#: function is analytic on [0, 1]: its branch point is at u = -1.
+_COS_THIRD = (0.766044443118978, 0.2474090663228534, -0.015509188436485936,
+              0.0024663528150656285, -0.0005041246911381233, 0.00011642545331824931,
+              -2.891993630551945e-05, 7.541075563453027e-06, -2.0358696650818406e-06,
+              5.641643328528482e-07, -1.5954336266674776e-07, 4.5826322066904776e-08,
+              -1.334861626366851e-08, 3.982036064644077e-09, -1.1846250703174136e-09,
+              3.093616173100703e-10, -9.309326514430476e-11, 5.11466452650849e-11,
+              -1.5686102744613355e-11)
+
+
+def _cos_acos_third(x):
+    """cos(acos(x) / 3) for x in [-1, 1] without trigonometric calls (jnp.arccos + jnp.cos
+    are ~15 ns a value on XLA:CPU, this ~2 ns): acos(x) = 2 acos(u) with
+    u = sqrt((1 + x) / 2), and cos(2 acos(u) / 3) is :data:`_COS_THIRD`'s polynomial."""
+    s = 2.0 * jnp.sqrt(jnp.maximum((1.0 + x) / 2.0, 0.0)) - 1.0
+    c = _COS_THIRD[-1]
+    for a in reversed(_COS_THIRD[:-1]):
+        c = c * s + a
+    return c
+
+
 def _cubic_max_root(B, C, D):
     """Largest real root of t^3 + B t^2 + C t + D (Cardano / trigonometric), Newton-polished."""
     P = C - B * B / 3.0
     Q = 2.0 * B**3 / 27.0 - B * C / 3.0 + D
     disc = (Q / 2.0) ** 2 + (P / 3.0) ** 3
     sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    one = jnp.cbrt(-Q / 2.0 + sq) + jnp.cbrt(-Q / 2.0 - sq)
+    one = _cbrt(-Q / 2.0 + sq) + _cbrt(-Q / 2.0 - sq)
     Pn = jnp.minimum(P, -1e-300)
     arg = jnp.clip((3.0 * Q / (2.0 * Pn)) * jnp.sqrt(-3.0 / Pn), -1.0, 1.0)
-    three = 2.0 * jnp.sqrt(-Pn / 3.0) * jnp.cos(jnp.arccos(arg) / 3.0)
+    three = 2.0 * jnp.sqrt(-Pn / 3.0) * _cos_acos_third(arg)
     t = jnp.where(disc > 0, one, three) - B / 3.0
     for _ in range(2):
         f = ((t + B) * t + C) * t + D
@@ -173,7 +221,7 @@ def _scaled(a1, a2, a3, a4):
     # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
     # thresholds below are relative and nothing under- or overflows.
     sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
-                      jnp.maximum(jnp.cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
+                      jnp.maximum(_cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
     sig = jnp.where(sig > 0, sig, 1.0)
     # Repeated division: sig**4 may underflow where a4 / sig / sig / sig / sig does not.
     a = a1 / sig
@@ -248,7 +296,7 @@ def _instability(stable, root, a1, a2, a3, a4):
     scale (two real roots about to meet, or just split, are ill-conditioned to ~sqrt(eps)).
     """
     sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
-                      jnp.maximum(jnp.cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
+                      jnp.maximum(_cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
     real = jnp.abs(root.imag) <= 1e-6 * jnp.where(sig > 0, sig, 1.0)
     return jnp.where(stable, INSTABILITY_NONE,
                      jnp.where(real, INSTABILITY_REAL, INSTABILITY_OSCILLATORY)).astype(jnp.int8)

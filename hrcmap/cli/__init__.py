@@ -108,12 +108,14 @@ def _compilation_cache() -> None:
     and the machine) turns that into a read. Set before JAX is imported (it reads the
     environment then); ``JAX_COMPILATION_CACHE_DIR=`` (empty) turns it off.
     """
+    # JAX caches only programs that took >= 1 s to compile by default; ours take less.
+    # Also under a cache folder of the user's own: with the default a worker compiled the
+    # kernels on every run (~1.5 s of a simulated sweep's first chunk).
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
     if "JAX_COMPILATION_CACHE_DIR" in os.environ:
         return
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(base, "hrcmap", "jax")
-    # JAX caches only programs that took >= 1 s to compile by default; ours take less.
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 
 def freeze_imports() -> None:

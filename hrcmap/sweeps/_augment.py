@@ -75,11 +75,11 @@ def augment_run(run_dir: str | Path, compute: Callable[[dict, Run], dict[str, np
         for cid in tqdm(range(run.n_chunks), unit="chunk", disable=not progress, desc=desc):
             region, block, swept = run.chunk_inputs(cid)
             out = compute(run.point_values(swept), run)
-            write_chunk(run_dir, run.cfg.dims, region,
-                        {k: np.asarray(out[k]).reshape(block) for k in variables})
+            written = write_chunk(run_dir, run.cfg.dims, region,
+                                  {k: np.asarray(out[k]).reshape(block) for k in variables})
             marker = run_dir / MARKERS / f"{cid}.done"
             record = _marker_record(marker)
-            record.update(chunk_record(run_dir, variables, cid, run.grid))
+            record.update(chunk_record(run_dir, variables, cid, run.grid, written))
             write_marker(run_dir, cid, record)
         manifest["augmenting"] = sorted(set(manifest["augmenting"]) - set(variables))
         manifest["augmented"] = manifest["augmented"] + list(variables)

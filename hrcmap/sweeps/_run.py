@@ -190,8 +190,9 @@ def run_chunk(run_dir: str | Path, raw_config: dict, chunks: tuple[int, ...],
         swept = {k: np.concatenate([v, np.full(full - n, v[-1])]) for k, v in swept.items()}
     out = cfg.model.evaluate(swept, cfg)
     values = {k: np.asarray(v)[:n].reshape(block) for k, v in out.items()}
-    write_chunk(run_dir, cfg.dims, region, values)
-    write_marker(run_dir, chunk_id, chunk_record(run_dir, values, chunk_id, plan.grid))
+    written = write_chunk(run_dir, cfg.dims, region, values)
+    write_marker(run_dir, chunk_id, chunk_record(run_dir, values, chunk_id, plan.grid,
+                                                 written))
     return n
 
 

@@ -326,12 +326,16 @@ def _chunk_file(run_dir, name: str, coords: tuple[int, ...]) -> Location:
     return location(run_dir) / STORE / name / "c" / "/".join(map(str, coords))
 
 
+def _digest_of(data: bytes) -> dict:
+    return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
 def _digest(path: Location) -> dict | None:
     try:
         data = path.read_bytes()
     except (FileNotFoundError, IsADirectoryError):
         return None
-    return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    return _digest_of(data)
 
 
 def _digests(files: list[Location]) -> list[dict | None]:
@@ -350,16 +354,25 @@ def _digests(files: list[Location]) -> list[dict | None]:
         elif isinstance(data, BaseException):
             raise data
         else:
-            out.append({"size": len(data), "sha256": hashlib.sha256(data).hexdigest()})
+            out.append(_digest_of(data))
     return out
 
 
-def chunk_record(run_dir, names, chunk_id: int, grid: tuple[int, ...]) -> dict:
-    """Size and sha256 of each variable's file for one chunk (``None``: no file, all fill)."""
+def chunk_record(run_dir, names, chunk_id: int, grid: tuple[int, ...],
+                 written: dict[str, bytes | None] | None = None) -> dict:
+    """Size and sha256 of each variable's file for one chunk (``None``: no file, all fill).
+
+    `written`: the bytes just written as some of these files (``write_chunk``'s answer),
+    checksummed as they are rather than read back; the other files are read.
+    """
     coords = _chunk_coords(chunk_id, grid)
+    written = written or {}
     names = list(names)
-    return dict(zip(names, _digests([_chunk_file(run_dir, n, coords) for n in names]),
+    rest = [n for n in names if n not in written]
+    read = dict(zip(rest, _digests([_chunk_file(run_dir, n, coords) for n in rest]),
                     strict=True))
+    return {n: (read[n] if n in read else
+                None if written[n] is None else _digest_of(written[n])) for n in names}
 
 
 def write_marker(run_dir, chunk_id: int, record: dict) -> None:

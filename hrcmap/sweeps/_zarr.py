@@ -102,8 +102,13 @@ def _create_array(group, name: str, dims, shape, dtype: np.dtype, chunks, compre
 
 
 def write_chunk(run_dir, dims, region: tuple[slice, ...],
-                values: dict[str, np.ndarray]) -> None:
+                values: dict[str, np.ndarray]) -> dict[str, bytes | None]:
     """Write one chunk of every variable into its region of the store.
+
+    **Returns:** the bytes written as each local chunk file, by variable (None: an
+    all-fill chunk, no file), for the run layer's checksums without reading the files
+    back; variables written through zarr (object storage, layouts
+    :func:`_write_local_chunk` does not handle) are not in it.
 
     Through zarr, not ``xarray.to_zarr(region=...)``: the same chunk files (the arrays'
     metadata sets dtype, codec and fill value; xarray adds no encoding to these variables)
@@ -117,12 +122,17 @@ def write_chunk(run_dir, dims, region: tuple[slice, ...],
         from zarr.core.sync import sync
 
         sync(_write_remote(_target(loc), region, values))
-        return
+        return {}
     group = None
+    written = {}
     for name, value in values.items():
-        if not _write_local_chunk(loc.path / STORE / name, region, value):
+        data = _write_local_chunk(loc.path / STORE / name, region, value)
+        if data is False:
             group = group if group is not None else _open_group(run_dir, "r+")
             group[name][region] = value
+        else:
+            written[name] = data
+    return written
 
 
 def remove_partial_writes(run_dir) -> int:
@@ -206,6 +216,15 @@ def _parse_layout(text: str):
 def _all_fill(chunk: np.ndarray, fill: np.ndarray) -> bool:
     """zarr's test for a chunk it does not store (``NDBuffer.all_equal``): bit for bit
     against a zero fill (-0.0 is stored), else equal with NaN equal to NaN."""
+    flat = chunk.reshape(-1)
+    # Most chunks are decided by a few values; only a chunk that may be all fill is read.
+    if not _all_fill_at(flat[:1], fill) or not _all_fill_at(flat[::max(1, flat.size // 64)],
+                                                             fill):
+        return False
+    return _all_fill_at(chunk, fill)
+
+
+def _all_fill_at(chunk: np.ndarray, fill: np.ndarray) -> bool:
     if fill.dtype.kind == "f" and fill == 0.0:
         void = "V" + str(chunk.dtype.itemsize)
         return bool(np.all(chunk.view(void) == fill.reshape(1).view(void)[0]))
@@ -223,8 +242,9 @@ def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
     ``array.write_empty_chunks`` is set, the file replaced atomically
     (``tests/test_zarr_metadata.py`` compares every byte with zarr's own writes).
 
-    **Returns:** False, having written nothing, where the array's layout or the region is
-    not one this handles (the caller writes it through zarr).
+    **Returns:** the bytes of the chunk file written, None where the chunk is all fill
+    (no file), or False, having written nothing, where the array's layout or the region
+    is not one this handles (the caller writes it through zarr).
     """
     import os
     import uuid
@@ -255,7 +275,7 @@ def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
     path = array_dir / sep.join(["c", *map(str, index)])
     if not zarr.config.get("array.write_empty_chunks") and _all_fill(chunk, fill):
         path.unlink(missing_ok=True)
-        return True
+        return None
     data = chunk.reshape(-1).view(np.uint8)
     encoded = blosc.encode(data) if blosc is not None else data
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -267,7 +287,7 @@ def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return True
+    return bytes(encoded)
 
 
 def _open_group(run_dir, mode: str):

@@ -159,7 +159,9 @@ def test_notebook_runs_and_prints_the_right_numbers(path, tmp_path):
         # First cell: prove the kernel is this interpreter (jupyter_client runs a kernelspec
         # whose argv starts with "python" with sys.executable).
         nb.cells.insert(0, nbformat.v4.new_code_cell("import sys; print(sys.prefix)"))
-        client = NotebookClient(nb, timeout=300, kernel_name="python3",
+        # A whole notebook runs in 4-8 s here; a cell's 120 s bound is for a kernel that
+        # stopped answering, which cost 300 s of a CI run before its retry.
+        client = NotebookClient(nb, timeout=120, kernel_name="python3",
                                 resources={"metadata": {"path": str(tmp_path)}})
         try:
             client.execute(env=env)

@@ -216,13 +216,19 @@ def _rightmost_root(a1, a2, a3, a4):
     return _root_from_resolvent(a1, a2, a3, a4, _resolvent_root(a1, a2, a3, a4))
 
 
+def _root_scale(a1, a2, a3, a4):
+    """max(|a1|, |a2|^1/2, |a3|^1/3, |a4|^1/4): the scale of the quartic's roots (1 where
+    every coefficient is 0)."""
+    sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
+                      jnp.maximum(_cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
+    return jnp.where(sig > 0, sig, 1.0)
+
+
 def _scaled(a1, a2, a3, a4):
     """The scale sigma, the scaled coefficients and the depressed quartic's p, q, r."""
     # Work on lambda = sigma mu with sigma the polynomial's root scale, so that the
     # thresholds below are relative and nothing under- or overflows.
-    sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
-                      jnp.maximum(_cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
-    sig = jnp.where(sig > 0, sig, 1.0)
+    sig = _root_scale(a1, a2, a3, a4)
     # Repeated division: sig**4 may underflow where a4 / sig / sig / sig / sig does not.
     a = a1 / sig
     b = a2 / sig / sig
@@ -295,9 +301,7 @@ def _instability(stable, root, a1, a2, a3, a4):
     """``instability`` from the rightmost root: real where |Im| is below 1e-6 of the root
     scale (two real roots about to meet, or just split, are ill-conditioned to ~sqrt(eps)).
     """
-    sig = jnp.maximum(jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
-                      jnp.maximum(_cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(a4)))))
-    real = jnp.abs(root.imag) <= 1e-6 * jnp.where(sig > 0, sig, 1.0)
+    real = jnp.abs(root.imag) <= 1e-6 * _root_scale(a1, a2, a3, a4)
     return jnp.where(stable, INSTABILITY_NONE,
                      jnp.where(real, INSTABILITY_REAL, INSTABILITY_OSCILLATORY)).astype(jnp.int8)
 

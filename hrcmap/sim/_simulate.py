@@ -196,6 +196,15 @@ def _exact_lin(G, c, d, X, t):
     return lin
 
 
+def _diverged(Xn, bound, div, t_div, t):
+    """A stored sample's divergence check: ``(div, t_div)`` after it. A component beyond
+    `bound` or non-finite (``|x| <= bound`` is False for NaN and infinities too) marks the
+    point diverged at `t`, once; the callers then keep its last good state."""
+    ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
+    newly = (~div) & (~ok)
+    return div | newly, jnp.where(newly, t, t_div)
+
+
 @functools.cache
 def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
     """The exact integrator's time loop: ``f(G, c, d, K_HR, bound, X0, peak0)`` ->
@@ -225,13 +234,9 @@ def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
             X, peak, div, t_div = carry
             Xn, pk = jax.lax.fori_loop(0, decimate, lambda i, c: one(j * decimate + i, c),
                                        (X, peak))
-            # |x| <= bound is False for NaN and infinities too.
-            ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
-            newly = (~div) & (~ok)
-            div = div | newly
+            div, t_div = _diverged(Xn, bound, div, t_div, (j + 1) * decimate * dt)
             X = tuple(jnp.where(div, o, n) for o, n in zip(X, Xn, strict=True))
             peak = jnp.where(div, peak, pk)
-            t_div = jnp.where(newly, (j + 1) * decimate * dt, t_div)
             return (X, peak, div, t_div), X[:states]
 
         carry0 = (tuple(X0), peak0, jnp.asarray(False), jnp.asarray(jnp.nan))
@@ -273,11 +278,9 @@ def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
             Z, div, t_div = carry
             Zn = jax.lax.fori_loop(0, decimate, lambda i, Z: one(j * decimate + i, Z), Z,
                                    unroll=unroll)
-            ok = functools.reduce(jnp.logical_and, [jnp.abs(Zn[i]) <= bound for i in range(4)])
-            newly = (~div) & (~ok)
-            div = div | newly
+            div, t_div = _diverged([Zn[i] for i in range(4)], bound, div, t_div,
+                                   (j + 1) * decimate * dt)
             Z = jnp.where(div, Z, Zn)
-            t_div = jnp.where(newly, (j + 1) * decimate * dt, t_div)
             return (Z, div, t_div), (Z[0] if states == 1 else Z[:states])
 
         carry0 = (rows([*X0, peak0], [*in_batched[5], in_batched[6]]),
@@ -369,15 +372,10 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
         # component, each recomputing all four components of every step.
         block = jax.lax.fori_loop(0, decimate, lambda i, c: inner(j * decimate + i, c),
                                   (X, sup, peak))
-        Xn = block[0]
-        # |x| <= bound is False for NaN and infinities too.
-        ok = functools.reduce(jnp.logical_and, [jnp.abs(x) <= bound for x in Xn])
-        newly = (~div) & (~ok)
-        div = div | newly
+        t = (j + 1) * decimate * dt
+        div, t_div = _diverged(block[0], bound, div, t_div, t)
         X, sup, peak = jax.tree_util.tree_map(lambda old, new: jnp.where(div, old, new),
                                               (X, sup, peak), block)
-        t = (j + 1) * decimate * dt
-        t_div = jnp.where(newly, t, t_div)
         F, F_E = forces(X)
         th = theta_at(sup, t, rules) if switched else jnp.arctan2(jnp.abs(p.K_Rp), p.K_Rf)
         x_Rr_t, _ = refs(t, sup)

@@ -217,9 +217,9 @@ def _all_fill(chunk: np.ndarray, fill: np.ndarray) -> bool:
     """zarr's test for a chunk it does not store (``NDBuffer.all_equal``): bit for bit
     against a zero fill (-0.0 is stored), else equal with NaN equal to NaN."""
     flat = chunk.reshape(-1)
-    # Most chunks are decided by a few values; only a chunk that may be all fill is read.
-    if not _all_fill_at(flat[:1], fill) or not _all_fill_at(flat[::max(1, flat.size // 64)],
-                                                             fill):
+    # Most chunks are decided by ~64 values (the first among them); only a chunk that may
+    # be all fill is read whole.
+    if not _all_fill_at(flat[::max(1, flat.size // 64)], fill):
         return False
     return _all_fill_at(chunk, fill)
 

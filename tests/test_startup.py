@@ -172,3 +172,32 @@ def test_a_cache_folder_of_the_users_own_keeps_the_kernels(tmp_path):
                     str(tmp_path / "run"), "--quiet"], cwd=ROOT, env=env, check=True,
                    capture_output=True)
     assert cache.is_dir() and any(cache.iterdir())
+
+
+_KERNELS = textwrap.dedent("""
+    import numpy as np
+    from hrcmap.analysis import analyze
+    from hrcmap.sim import CoupledParams, simulate
+
+    g = np.linspace(1.0, 2.0, 9000)  # more points than one tile: the tiled root finder
+    p = CoupledParams.create(K_Rp=g, K_Rf=g[::-1] - 1.5, K_Hp=g + 9.0)
+    analyze(p)
+    simulate(CoupledParams.create(K_Rp=g[:64], K_Rf=-g[:64], K_Hp=g[:64] + 9.0),
+             duration=0.01, dt=0.001)
+""")
+
+
+def test_the_kernels_are_one_program_whatever_the_string_hashing(tmp_path):
+    """The compilation cache is keyed by the lowered program: a kernel whose ops follow a
+    set's order (string hashing, random per process unless PYTHONHASHSEED is set) was a
+    different program in about half the processes, so a user's next run compiled it
+    again (~1.2 s) instead of reading it back."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    for seed in range(4):
+        subprocess.run([sys.executable, "-c", _KERNELS], cwd=ROOT, check=True,
+                       env={**env, "PYTHONHASHSEED": str(seed)}, capture_output=True)
+    names = sorted(f.name.rsplit("-", 2)[0] for f in cache.iterdir()
+                   if f.name.startswith(("jit__analyze_jit-", "jit__simulate_batch_impl-")))
+    assert names == ["jit__analyze_jit", "jit__simulate_batch_impl"]

@@ -485,7 +485,10 @@ def _analyze_jit(p, environment, abscissa, batched, size):
     tiles = -(-size // _TILE)
     pad = tiles * _TILE - size
     # Edge padding: the padded points are real points (no NaN paths), then dropped.
-    xs = {k: jnp.pad(leaves[k], (0, pad), mode="edge").reshape(tiles, _TILE) for k in batched}
+    # Sorted: a frozenset's order follows the process's string hashing, and the order of
+    # these ops is part of the program, hence of its compilation-cache key.
+    xs = {k: jnp.pad(leaves[k], (0, pad), mode="edge").reshape(tiles, _TILE)
+          for k in sorted(batched)}
 
     def stage(fn, *carry):
         def body(t):

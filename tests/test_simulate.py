@@ -276,6 +276,42 @@ def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
             assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
 
 
+@pytest.mark.parametrize("integrator", ["exact", "rk4"])
+def test_a_batch_of_part_tiles_runs_in_whole_tiles(monkeypatch, integrator):
+    """A batch of more than one tile that is not a whole number of them (most grids'
+    chunks) is padded to whole tiles, so that it runs tiled (in cache) rather than all at
+    once: the kernel sees a multiple of the tile, and the outputs are the bits of the same
+    points as one batch."""
+    from hrcmap.sim import _simulate
+
+    tile = 64
+    vals = random_points(3 * tile + 5, seed=31)
+    vals["K_Rf"][::7] = -40.0  # some points diverge
+    p = CoupledParams.create(**vals)
+    kw = dict(duration=0.5, dt=1e-3, integrator=integrator, trajectory=True, decimate=10)
+    sizes, real = [], _simulate._simulate_batch
+
+    def recorded(pb, rb, X0, **static):
+        sizes.append(X0.shape[0])
+        return real(pb, rb, X0, **static)
+
+    monkeypatch.setattr(_simulate, "_simulate_batch", recorded)
+    runs = []
+    for size in (tile, 10**9):  # tiles of 64 points, then the whole batch at once
+        monkeypatch.setattr(_simulate, "TILE", size)
+        monkeypatch.setattr(_simulate, "TILE_EXACT", size)
+        _simulate._batch_kernel.cache_clear()
+        runs.append(simulate(p, **kw))
+    _simulate._batch_kernel.cache_clear()
+    assert sizes == [4 * tile, 3 * tile + 5]
+    (out_t, traj_t), (out_w, traj_w) = runs
+    assert out_t["diverged"].any() and not out_t["diverged"].all()
+    for a, b in ((out_t, out_w), (traj_t, traj_w)):
+        for k in b:
+            assert a[k].shape == b[k].shape, k
+            assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+
+
 def test_shared_leaves_as_scalars_equal_point_by_point():
     """Leaves shared by every point (scalars, stride-0 broadcast views) reach the kernel as
     scalars, the others per point: a mixed batch, padded chunks, per-point switching rules

@@ -525,7 +525,9 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     - `trajectory`: also return the stored samples.
     - `X0`: initial state [x_R, x_H, v_R, v_H], broadcastable to the batch.
     - `chunk`: points per kernel call; memory is bounded by it, not by the batch (the
-      last chunk is padded so that one compiled kernel serves every call).
+      last chunk is padded so that one compiled kernel serves every call). A call of more
+      than one tile (:data:`TILE`, :data:`TILE_EXACT` for the exact map) is rounded up to
+      whole tiles, padded the same way.
 
     **Returns:** ``(outputs, trajectory)``: dicts of numpy arrays; outputs keyed as
     :data:`SIM_VARIABLES` with the batch shape, trajectory (or None) keyed as
@@ -567,6 +569,13 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     if chunk < 1:
         raise InputError("simulate.chunk", "must be at least 1")
     size = min(int(chunk), n)
+    # More than one tile runs tiled only as a whole number of tiles (_simulate_batch_impl);
+    # otherwise the batch runs at once, out of cache: measured on one core of the 2-core
+    # machine, 8127 points ran the exact map 1.8x and RK4 1.3x slower than 8192. So the
+    # kernel's size is rounded up to whole tiles, padded as the last chunk is.
+    tile = TILE_EXACT if integrator == "exact" else TILE
+    if size > tile:
+        size = -(-size // tile) * tile
     static = dict(environment=environment, integrator=integrator, switched=bool(switched),
                   dt=float(dt), n_steps=n_steps, decimate=int(decimate),
                   trajectory=bool(trajectory), ramps=ramps, enabled=enabled, varying=varying)

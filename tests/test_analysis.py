@@ -366,3 +366,26 @@ def test_tiled_root_kernel_equals_the_untiled_one_and_numpy(environment):
     idx = np.arange(0, n, 41)
     ref = np.array([eig_abscissa(point(vals, i), environment) for i in idx])
     assert_allclose(tiled["spectral_abscissa"][idx], ref, rtol=1e-8, atol=1e-9)
+
+
+def test_batches_of_many_sizes_share_a_few_kernels(monkeypatch):
+    """Each kernel size is a compiled program (~1.2 s): a batch is padded to the next
+    power of two up to a tile and to whole tiles beyond, so that grids of many sizes
+    share a few programs; padding changes no value (the root's bits, the cheap variables
+    to rounding: XLA's code for them depends on the kernel's size)."""
+    from hrcmap.analysis import _stability
+
+    sizes, real = [], _stability._analyze_jit
+    monkeypatch.setattr(_stability, "_analyze_jit", lambda p, env, ab, batched, size: (
+        sizes.append(size), real(p, env, ab, batched, size))[1])
+    tile = _stability._TILE
+    vals = random_points(tile + 2, seed=13)
+    whole = analyze(CoupledParams.create(**vals))
+    for n in (1, 3, 700, 1000, tile, tile + 1):
+        part = analyze(CoupledParams.create(**{k: v[:n] for k, v in vals.items()}))
+        for k, v in part.items():
+            if k in ("spectral_abscissa", "instability") or v.dtype.kind != "f":
+                assert np.array_equal(v, whole[k][:n], equal_nan=True), (n, k)
+            else:
+                assert_allclose(v, whole[k][:n], rtol=1e-15, atol=0)
+    assert sizes == [2 * tile, 1, 4, 1024, 1024, tile, 2 * tile]

@@ -503,6 +503,17 @@ def _analyze_jit(p, environment, abscissa, batched, size):
     return out | {k: v.reshape(tiles * _TILE)[:size] for k, v in roots.items()}
 
 
+def _kernel_size(m: int) -> int:
+    """Points of the kernel call for a batch of `m`: the next power of two up to a tile,
+    whole tiles beyond (the batch is edge-padded, as the last chunk is). Each size is a
+    compiled program; grids of many sizes share a few, so that JAX's persistent cache
+    serves a user's next grid too (a compilation is ~1.2 s, padding a few microseconds)."""
+    m = max(1, m)
+    if m <= _TILE:
+        return 1 << (m - 1).bit_length()
+    return -(-m // _TILE) * _TILE
+
+
 @float64
 def analyze(p: CoupledParams, environment: str = "none",
             abscissa: bool = True, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
@@ -514,7 +525,8 @@ def analyze(p: CoupledParams, environment: str = "none",
     - `environment`: ``"none"``, ``"spring"`` (included in A) or ``"wall"`` (out of contact).
     - `abscissa`: also compute ``spectral_abscissa`` and ``instability`` (the costly part,
       the quartic's rightmost root; sweeps always do).
-    - `chunk`: points per kernel call (memory is bounded by it, not by the batch).
+    - `chunk`: points per kernel call (memory is bounded by it, not by the batch),
+      rounded up to a power of two up to 8192 points and to whole 8192-point tiles beyond.
 
     **Returns:** a dict of numpy arrays of the broadcast shape, keys as
     :data:`ANALYSIS_VARIABLES`.
@@ -531,7 +543,7 @@ def analyze(p: CoupledParams, environment: str = "none",
                if v.size > 1 and any(v.strides) and np.ptp(v) != 0}
     flat = {k: (np.broadcast_to(v, shape).reshape(n) if k in varying else v.reshape(-1)[0])
             for k, v in leaves.items()}
-    size = max(1, min(int(chunk), n))
+    size = _kernel_size(min(int(chunk), n))
     parts = []
     for lo in range(0, n, size):
         m = min(size, n - lo)

@@ -391,6 +391,7 @@ def test_exact_discretisation_matches_scipy_expm(x64):
 
     from hrcmap.sim._simulate import _augmented, _zoh_rows
 
+    zoh = jax.jit(_zoh_rows, static_argnums=1)  # compiled: eager, its loops took 17 s
     rng = np.random.default_rng(21)
     for _ in range(10):
         p = CoupledParams.create(K_Rp=rng.uniform(0, 10), K_Rf=rng.uniform(-5, 10),
@@ -400,8 +401,38 @@ def test_exact_discretisation_matches_scipy_expm(x64):
         M = _augmented(p, "spring")
         for dt in (1e-3, 0.05, 0.7):
             ref = expm(np.asarray(M) * dt) - np.eye(9)
-            ours = np.array([[float(v) for v in row] for row in _zoh_rows(M, dt)])
+            ours = np.array([[float(v) for v in row] for row in zoh(M, dt)])
             assert_allclose(ours, ref[:4], atol=1e-14 * (1 + np.abs(ref).max()))
+
+
+def test_exact_discretisation_of_a_batch_matches_scipy_expm_point_by_point(x64):
+    """One call over a batch whose points need different numbers of squarings: each
+    point stops at its own count, as if computed alone."""
+    import jax.numpy as jnp
+    from scipy.linalg import expm
+
+    from hrcmap.sim._simulate import _augmented, _zoh_rows
+
+    rng = np.random.default_rng(22)
+    n = 12
+    vals = dict(K_Rp=np.geomspace(1e-2, 1e4, n), K_Rf=rng.uniform(-5, 10, n),
+                K_RE=rng.uniform(0, 300, n), v_Rr=rng.normal(size=n))
+    p = CoupledParams.create(x_Er=0.05, v_Hr=0.3, x_Rr=0.3, x_Hr=-0.2, **vals)
+    p = CoupledParams(**{k: jnp.asarray(v, dtype=float) for k, v in p.as_dict().items()})
+    M = _augmented(p, "spring")
+    dt = 0.05
+    G = _zoh_rows(M, dt)
+    Mn = np.stack([np.stack([np.broadcast_to(np.asarray(v), (n,)) for v in row])
+                   for row in M])
+    norms = []
+    for k in range(n):
+        ref = expm(Mn[:, :, k] * dt) - np.eye(9)
+        ours = np.array([[float(np.broadcast_to(np.asarray(v), (n,))[k]) for v in row]
+                         for row in G])
+        assert_allclose(ours, ref[:4], atol=1e-14 * (1 + np.abs(ref).max()))
+        norms.append(np.abs(Mn[:4, :, k] * dt).sum(axis=0).max())
+    squarings = {max(0, math.ceil(math.log2(x / 0.25))) for x in norms}
+    assert len(squarings) >= 3  # the points stop squaring at different counts
 
 
 def test_absurd_step_counts_are_refused():

@@ -91,8 +91,9 @@ def step_count(duration: float, dt: float) -> int:
 def _mm(X, Y):
     """Product of small matrices held as nested lists of (batched) scalars: elementwise
     arithmetic that XLA fuses, far faster on CPU than a batched dot_general."""
-    return [[sum(X[i][k] * Y[k][j] for k in range(len(Y))) for j in range(len(Y[0]))]
-            for i in range(len(X))]
+    mul, add = jax.lax.mul, jax.lax.add
+    return [[functools.reduce(add, [mul(X[i][k], Y[k][j]) for k in range(len(Y))])
+             for j in range(len(Y[0]))] for i in range(len(X))]
 
 
 def _zoh_rows(M, dt, order=12, max_squarings=60):
@@ -101,9 +102,13 @@ def _zoh_rows(M, dt, order=12, max_squarings=60):
     e^{N h} - I = N h exactly, so only the 4x4 and 4x5 blocks are multiplied, written
     elementwise. Taylor series of order 12 on M dt / 2^s (norm <= 1/4, truncation below
     1e-17), then s squarings; s is per point and a while loop stops squaring when every
-    point of a vmapped batch is done."""
-    A = [[M[i, j] * dt for j in range(4)] for i in range(4)]
-    B = [[M[i, 4 + j] * dt for j in range(5)] for i in range(4)]
+    point of the batch is done, each point keeping its own result (what ``vmap`` makes of
+    a per-point loop). Entries of M are scalars or arrays of one batch shape: one call
+    serves a whole batch, without ``vmap``, whose batching of the two loops (tracing
+    their bodies again until the batched carries settle) was most of the exact
+    simulator's tracing (0.26 of 0.29 s)."""
+    A = [[M[i][j] * dt for j in range(4)] for i in range(4)]
+    B = [[M[i][4 + j] * dt for j in range(5)] for i in range(4)]
     col = [sum(jnp.abs(A[i][j]) for i in range(4)) for j in range(4)]
     col += [sum(jnp.abs(B[i][j]) for i in range(4)) for j in range(5)]
     nrm = functools.reduce(jnp.maximum, col + [jnp.asarray(dt)])
@@ -117,11 +122,11 @@ def _zoh_rows(M, dt, order=12, max_squarings=60):
         return [[0.0, 0.0, c * r[0], c * r[1], 0.0] for r in Bm]
 
     def add(*Ms):
-        return [[sum(m[i][j] for m in Ms) for j in range(len(Ms[0][0]))]
-                for i in range(len(Ms[0]))]
+        return [[functools.reduce(jax.lax.add, [m[i][j] for m in Ms])
+                 for j in range(len(Ms[0][0]))] for i in range(len(Ms[0]))]
 
     def smul(c, X):
-        return [[c * x for x in row] for row in X]
+        return [[jax.lax.mul(c, x) for x in row] for row in X]
 
     def horner(i, acc):  # acc <- (Ms / k)(I + acc), top rows only, k = order - 1 .. 1
         aA, aB = acc
@@ -137,14 +142,17 @@ def _zoh_rows(M, dt, order=12, max_squarings=60):
 
     def body(carry):  # (I + E)^2 - I = 2E + E^2 by blocks, E_NN = hh N
         i, EA, EB, hh = carry
-        EB = add(smul(2.0, EB), _mm(EA, EB), times_N(EB, hh))
-        EA = add(smul(2.0, EA), _mm(EA, EA))
-        return i + 1, EA, EB, 2.0 * hh
+        nEB = add(smul(2.0, EB), _mm(EA, EB), times_N(EB, hh))
+        nEA = add(smul(2.0, EA), _mm(EA, EA))
+        go = i < s  # the points still squaring; the others keep their values
+        return jax.tree_util.tree_map(lambda new, old: jnp.where(go, new, old),
+                                      (i + 1, nEA, nEB, 2.0 * hh), carry)
 
     zero = jnp.zeros_like(s)
     aA = [[zero + x for x in row] for row in aA]
     aB = [[zero + x for x in row] for row in aB]
-    _, EA, EB, _ = jax.lax.while_loop(lambda c: c[0] < s, body, (zero, aA, aB, zero + h))
+    _, EA, EB, _ = jax.lax.while_loop(lambda c: jnp.any(c[0] < s), body,
+                                      (zero, aA, aB, zero + h))
     return [EA[i] + EB[i] for i in range(4)]
 
 
@@ -168,7 +176,8 @@ def _sincos_0_pi(theta):
 
 
 def _augmented(p: CoupledParams, environment: str):
-    """M (9x9) of z = [x_R, x_H, v_R, v_H, x_Rr, x_Hr, v_Rr, v_Hr, 1], zdot = M z."""
+    """M (9x9, nested lists) of z = [x_R, x_H, v_R, v_H, x_Rr, x_Hr, v_Rr, v_Hr, 1],
+    zdot = M z; entries are scalars or arrays of `p`'s batch shape."""
     k_env = p.K_RE if environment == "spring" else 0.0
     s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment)
     z = jnp.zeros_like(s11)
@@ -182,7 +191,7 @@ def _augmented(p: CoupledParams, environment: str):
         [z, z, z, z, z, z, z, one, z],
         [z] * 9, [z] * 9, [z] * 9,
     ]
-    return jnp.stack([jnp.stack(r) for r in rows])
+    return rows
 
 
 def _exact_lin(G, c, d, X, t):
@@ -295,7 +304,8 @@ def _exact_run(n_out: int, decimate: int, dt: float, ramps: bool, states: int):
 
 
 def _exact_terms(p: CoupledParams, environment, dt, ramps):
-    """(G, c, d) of one point's exact step X <- X + G X + c + d t (G 4x4 nested lists)."""
+    """(G, c, d) of the exact step X <- X + G X + c + d t (G 4x4 nested lists) of one
+    point, or of a batch where `p`'s leaves are scalars and arrays of one batch shape."""
     G = _zoh_rows(_augmented(p, environment), dt)
     # References ramp linearly, so their contribution over a step is c + d t.
     zr = (p.x_Rr, p.x_Hr, p.v_Rr, p.v_Hr, 1.0)
@@ -443,8 +453,9 @@ def _simulate_batch_impl(p, rules, X0, *, environment, integrator, switched, dt,
     if integrator == "exact":
         # The step's matrices for the whole batch at once, before the tiles: expm is a few
         # dozen small kernels per loop pass, paid once per chunk rather than once per tile.
-        terms = jax.vmap(lambda q: _exact_terms(q, environment, dt, ramps),
-                         in_axes=(axes[0],), axis_size=n)(p)
+        # Elementwise over the batch, without vmap (_zoh_rows); shared values broadcast.
+        terms = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,)),
+                                       _exact_terms(p, environment, dt, ramps))
     size = TILE_EXACT if integrator == "exact" else TILE
     if n <= size or n % size:
         out, traj = batch(p, rules, X0, terms)

@@ -468,12 +468,16 @@ def _stage_outputs(p, environment, root):
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
 def _analyze_jit(p, environment, abscissa, batched, size):
-    # Parameters that are the same for every point stay scalars (in_axes None): no
-    # broadcast copies to read, which dominated the cost of the cheap variables.
+    # Parameters that are the same for every point stay scalars: no broadcast copies to
+    # read, which dominated the cost of the cheap variables. analyze_point is elementwise,
+    # so it runs on the batch's arrays as they are: under vmap (the same operations)
+    # tracing took twice as long, each jnp function's batching rule traced again per call.
     leaves = p.as_dict()
-    axes = CoupledParams(**{k: (0 if k in batched else None) for k in leaves})
-    out = jax.vmap(analyze_point, in_axes=(axes, None, None), axis_size=size)(
-        p, environment, abscissa and size <= _TILE)
+
+    def batch(fn, n, *args):  # fn's outputs over n points (a shared value broadcast)
+        return jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,)), fn(*args))
+
+    out = batch(analyze_point, size, p, environment, abscissa and size <= _TILE)
     if not abscissa or size <= _TILE:
         return out
     # The root in three loops over tiles, each with one output (m, the complex root, the
@@ -492,9 +496,7 @@ def _analyze_jit(p, environment, abscissa, batched, size):
 
     def stage(fn, *carry):
         def body(t):
-            q = CoupledParams(**(leaves | t[0]))
-            return jax.vmap(fn, in_axes=(axes, None) + (0,) * len(carry), axis_size=_TILE)(
-                q, environment, *t[1:])
+            return batch(fn, _TILE, CoupledParams(**(leaves | t[0])), environment, *t[1:])
         return jax.lax.map(body, (xs, *carry))
 
     m = stage(_stage_resolvent)

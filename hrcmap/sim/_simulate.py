@@ -90,7 +90,9 @@ def step_count(duration: float, dt: float) -> int:
 
 def _mm(X, Y):
     """Product of small matrices held as nested lists of (batched) scalars: elementwise
-    arithmetic that XLA fuses, far faster on CPU than a batched dot_general."""
+    arithmetic that XLA fuses, far faster on CPU than a batched dot_general. Written with
+    ``jax.lax`` operations (the same primitives as ``*`` and ``+``, bit for bit): the
+    matrix exponential's few thousand of them trace without jnp's per-call overhead."""
     mul, add = jax.lax.mul, jax.lax.add
     return [[functools.reduce(add, [mul(X[i][k], Y[k][j]) for k in range(len(Y))])
              for j in range(len(Y[0]))] for i in range(len(X))]

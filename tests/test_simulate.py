@@ -280,8 +280,8 @@ def test_tiles_equal_the_whole_batch_bit_for_bit(monkeypatch, integrator):
 def test_a_batch_of_part_tiles_runs_in_whole_tiles(monkeypatch, integrator):
     """A batch of more than one tile that is not a whole number of them (most grids'
     chunks) is padded to whole tiles, so that it runs tiled (in cache) rather than all at
-    once: the kernel sees a multiple of the tile, and the outputs are the bits of the same
-    points as one batch."""
+    once, and a batch of at most a tile to one of a few sizes: the kernel sees those
+    sizes, and the outputs are the bits of the same points as one batch."""
     from hrcmap.sim import _simulate
 
     tile = 64
@@ -303,13 +303,38 @@ def test_a_batch_of_part_tiles_runs_in_whole_tiles(monkeypatch, integrator):
         _simulate._batch_kernel.cache_clear()
         runs.append(simulate(p, **kw))
     _simulate._batch_kernel.cache_clear()
-    assert sizes == [4 * tile, 3 * tile + 5]
+    # the whole batch at once: 197 points padded to a multiple of 128 (one of a few sizes)
+    assert sizes == [4 * tile, 256]
     (out_t, traj_t), (out_w, traj_w) = runs
     assert out_t["diverged"].any() and not out_t["diverged"].all()
     for a, b in ((out_t, out_w), (traj_t, traj_w)):
         for k in b:
             assert a[k].shape == b[k].shape, k
             assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+
+
+@pytest.mark.parametrize("integrator", ["exact", "rk4"])
+def test_small_batches_share_a_few_kernel_sizes(monkeypatch, integrator):
+    """A batch of at most a tile is padded to a power of two up to 128 points and to a
+    multiple of 128 beyond (a few compiled programs for grids of any size), with the
+    bits of the same points in a batch of another size."""
+    from hrcmap.sim import _simulate
+
+    sizes, real = [], _simulate._simulate_batch
+
+    def recorded(pb, rb, X0, **static):
+        sizes.append(X0.shape[0])
+        return real(pb, rb, X0, **static)
+
+    monkeypatch.setattr(_simulate, "_simulate_batch", recorded)
+    vals = random_points(700, seed=33)
+    kw = dict(duration=0.05, dt=1e-3, integrator=integrator)
+    runs = {n: simulate(CoupledParams.create(**{k: v[:n] for k, v in vals.items()}), **kw)[0]
+            for n in (1, 5, 100, 700)}
+    assert sizes == [1, 8, 128, 768]
+    for n, out in runs.items():
+        for k, v in out.items():
+            assert np.array_equal(v, runs[700][k][:n], equal_nan=v.dtype.kind == "f"), (n, k)
 
 
 def test_shared_leaves_as_scalars_equal_point_by_point():

@@ -540,7 +540,8 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     - `chunk`: points per kernel call; memory is bounded by it, not by the batch (the
       last chunk is padded so that one compiled kernel serves every call). A call of more
       than one tile (:data:`TILE`, :data:`TILE_EXACT` for the exact map) is rounded up to
-      whole tiles, padded the same way.
+      whole tiles, a smaller one to a power of two up to :data:`TILE_EXACT` points and to
+      a multiple of it beyond, padded the same way.
 
     **Returns:** ``(outputs, trajectory)``: dicts of numpy arrays; outputs keyed as
     :data:`SIM_VARIABLES` with the batch shape, trajectory (or None) keyed as
@@ -585,10 +586,12 @@ def simulate(p: CoupledParams, rules: SwitchRules | None = None, *, duration: fl
     # More than one tile runs tiled only as a whole number of tiles (_simulate_batch_impl);
     # otherwise the batch runs at once, out of cache: measured on one core of the 2-core
     # machine, 8127 points ran the exact map 1.8x and RK4 1.3x slower than 8192. So the
-    # kernel's size is rounded up to whole tiles, padded as the last chunk is.
+    # kernel's size is rounded up to whole tiles, padded as the last chunk is; and a
+    # batch of at most a tile to a few sizes (each size is a compiled program, ~1.5 s:
+    # grids of nearby sizes then share one from JAX's persistent cache).
     tile = TILE_EXACT if integrator == "exact" else TILE
-    if size > tile:
-        size = -(-size // tile) * tile
+    step = tile if size > tile else min(TILE_EXACT, 1 << (size - 1).bit_length())
+    size = -(-size // step) * step
     static = dict(environment=environment, integrator=integrator, switched=bool(switched),
                   dt=float(dt), n_steps=n_steps, decimate=int(decimate),
                   trajectory=bool(trajectory), ramps=ramps, enabled=enabled, varying=varying)

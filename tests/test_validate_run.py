@@ -279,3 +279,35 @@ def test_interrupted_sweep_is_refused(tmp_path):
     assert "not complete" in line
     assert not (tmp_path / "run" / "report.html").exists()
     assert np.isfinite(open_run(tmp_path / "run")["spectral_abscissa"].values).sum() == 1
+
+
+def test_points_in_worker_processes_write_what_one_process_writes(fig7, tmp_path):
+    """Points validated at once in spawned workers give the records, plots, frame and
+    summary of the same points one after another in this process (all but the measured
+    real-time factor); the progress names every point."""
+    from hrcmap.validation import validate_run
+
+    pts = "K_Rp=30,K_Rf=1;K_Rp=20,K_Rf=0.5;K_Rp=30,K_Rf=0.5"
+    said = {1: [], 2: []}
+    for w in (1, 2):
+        validate_run(fig7, tmp_path / f"w{w}", points=pts, rate=500, workers=w,
+                     progress=said[w].append)
+    one, two = (strict_json(tmp_path / f"w{w}" / "validation.json") for w in (1, 2))
+    assert len(one) == 3
+    for a, b in zip(one, two, strict=True):
+        a["mujoco"].pop("real_time_factor"), b["mujoco"].pop("real_time_factor")
+        assert a == b
+    files = sorted(p.name for p in (tmp_path / "w1").iterdir())
+    assert files == sorted(p.name for p in (tmp_path / "w2").iterdir())
+    for name in files:
+        if name != "validation.json":
+            assert ((tmp_path / "w1" / name).read_bytes()
+                    == (tmp_path / "w2" / name).read_bytes()), name
+    assert len(said[2]) == 3 and all("/3 (user): {'K_Rp'" in s for s in said[2])
+
+
+def test_bad_worker_counts_write_nothing(fig7, tmp_path):
+    out = tmp_path / "val"
+    res = invoke("validate", fig7, "--points", POINT, "--workers", "0", "--out", out)
+    one_error_line(res, "--workers")
+    assert not out.exists()

@@ -3,7 +3,7 @@
     hrcmap validate RUN_DIR [--points auto|K_Rp=..,K_Rf=..;...] [--controller osc|velocity]
                     [--rate 500|1000] [--mass-scale S] [--noise N] [--bias N]
                     [--grip-damping B] [--robot ur5-description|ur5-light] [--no-render]
-                    --out DIR
+                    [--workers N] --out DIR
     hrcmap validate --example ur5-assembly [--rate 500|1000] [--robot ...] --out DIR
 
 ``--robot`` picks the MuJoCo UR5: ``ur5-description`` (the ROS-Industrial URDF of
@@ -57,10 +57,13 @@ __all__ = ["command"]
                    "default where installed) or ur5-light (hrcmap's DH model).")
 @click.option("--example", default=None, help="run a named example instead: ur5-assembly.")
 @click.option("--no-render", is_flag=True, help="skip the rendered frame.")
+@click.option("--workers", default=None, type=int,
+              help="points simulated at once, each in a process of its own (default: the "
+                   "cores this process may run on).")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="output directory.")
 def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_damping, robot,
-            example, no_render, out_dir):
+            example, no_render, workers, out_dir):
     """Validate sweep points (or run an example) on a simulated UR5 in MuJoCo."""
     try:
         import mujoco  # noqa: F401
@@ -104,7 +107,7 @@ def command(run_dir, points, controller, rate, mass_scale, noise, bias, grip_dam
         recs = validate_run(run_dir, out_dir, points=points, controller=controller, rate=rate,
                             mass_scale=mass_scale, noise_std=noise, bias=bias, b_HR=grip_damping,
                             render=not no_render, progress=lambda s: click.echo(s, err=True),
-                            robot=robot)
+                            robot=robot, workers=workers)
     for r in recs:
         red, mj = r["reduced"], r["mujoco"]
         point = {k: float(f"{v:.6g}") for k, v in r["point"].items()}  # grid values, short

@@ -912,9 +912,71 @@ def write_mujoco_log(out: Path, messages) -> Path | None:
                              "".join(f"WARNING {stamp}: {m}\n" for m in messages))
 
 
+def _validate_task(task) -> tuple:
+    """One point of :func:`validate_run`: its record (JSON-safe), its plot written, and
+    for the first point the MuJoCo model and final joint positions to render."""
+    i, label, pt, vals, env, admit, kw, out, first = task
+    fixed = {"environment": env, **({"kind": "admittance"} if admit else {})}
+    rec = validate_point(vals, fixed, label=label, keep_runs=True, **kw)
+    rec["point"] = pt
+    rec["plot"] = f"point_{i}.png"
+    _plot(rec, out / rec["plot"])
+    rig = rec["_runs"]["mujoco"]["rig"]
+    return _json_safe(rec), ((rig.xml, np.array(rig.d.qpos)) if first else None)
+
+
+def _validate_in_worker(task) -> tuple:
+    """:func:`_validate_task` in a worker process, with MuJoCo's warnings collected there."""
+    with capture_mujoco_warnings() as caught:
+        rec, frame = _validate_task(task)
+    return rec, frame, caught
+
+
+def _worker_init(parent: int) -> None:
+    """A validation worker dies with its parent and leaves Ctrl-C to it."""
+    import ctypes
+    import signal
+
+    with contextlib.suppress(OSError, AttributeError):  # Linux: PR_SET_PDEATHSIG = 1
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+    if os.getppid() != parent:
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _validate_in_processes(tasks, workers: int, progress) -> list:
+    """:func:`_validate_in_worker` over `tasks` on `workers` spawned processes; the results
+    in the tasks' order. Spawned, not forked: this process may have started JAX's or
+    MuJoCo's threads, which a forked child would not have. A point takes seconds of
+    MuJoCo in Python, a worker's start ~2 s (its imports), so points run at once gain."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    pool = ProcessPoolExecutor(max_workers=workers,
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    results = [None] * len(tasks)
+    try:
+        futures = {pool.submit(_validate_in_worker, t): t for t in tasks}
+        for n, fut in enumerate(as_completed(futures), 1):
+            task = futures[fut]
+            results[task[0]] = fut.result()  # a point's error is raised here
+            if progress:
+                progress(f"point {task[0] + 1}/{len(tasks)} ({task[1]}): {task[2]} "
+                         f"[{n}/{len(tasks)} done]")
+    except BaseException:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                proc.kill()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return results
+
+
 def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000,
                  mass_scale=1.0, noise_std=0.0, bias=0.0, b_HR=0.0, render=True,
-                 progress=None, robot="ur5-light") -> list:
+                 progress=None, robot="ur5-light", workers: int | None = None) -> list:
     """``hrcmap validate``: validate points of a sweep run and write the outputs.
 
     Writes ``OUT/validation.json`` (one record per point, :func:`validate_point`; strict
@@ -947,12 +1009,23 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
     - `progress`: callable taking one message string per point, or None (silent).
     - `robot`: ``"ur5-light"`` (default) or ``"ur5-description"``; recorded as ``robot`` in
       every record and in the summary.
+    - `workers`: points simulated at once, each in a process of its own (spawned: a fresh
+      interpreter, whatever this process has started); default the cores this process may
+      run on, at most one per point. 1 runs them one after another here. The records and
+      files are the same for any count (each point's simulation is deterministic, its
+      sensor noise seeded).
 
     **Returns:** the list of records (JSON-safe: no trajectories), as written.
     """
     check_controller(controller)
     rate = check_rate(rate)
     check_robot(robot)
+    if workers is None:
+        from ..sweeps._run import default_workers
+
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError("--workers", f"must be a whole number of at least 1, got {workers!r}")
     ds, cfg = load_run(run_dir)
     from ._admittance import check_admittance_controller, check_admittance_values, is_admittance
 
@@ -978,23 +1051,23 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError("--out", f"cannot create {out}: {exc.strerror or exc}") from None
-    records = []
-    first_rig = None
+    kw = dict(controller=controller, rate=rate, mass_scale=mass_scale, noise_std=noise_std,
+              bias=bias, b_HR=b_HR, robot=robot)
+    tasks = [(i, label, pt, vals, env, admit, kw, out, i == 0)
+             for i, (label, pt, vals, env) in enumerate(runs)]
     with capture_mujoco_warnings() as warnings:
-        for i, (label, pt, vals, env) in enumerate(runs):
-            if progress:
-                progress(f"point {i + 1}/{len(runs)} ({label}): {pt}")
-            fixed = {"environment": env, **({"kind": "admittance"} if admit else {})}
-            rec = validate_point(vals, fixed, controller=controller,
-                                 rate=rate, mass_scale=mass_scale, noise_std=noise_std,
-                                 bias=bias, b_HR=b_HR, label=label, keep_runs=True,
-                                 robot=robot)
-            rec["point"] = pt
-            rec["plot"] = f"point_{i}.png"
-            _plot(rec, out / rec["plot"])
-            if first_rig is None:
-                first_rig = rec["_runs"]["mujoco"]["rig"]
-            records.append(_json_safe(rec))
+        if workers > 1 and len(tasks) > 1:
+            done = _validate_in_processes(tasks, min(workers, len(tasks)), progress)
+            for _, _, caught in done:  # MuJoCo's warnings in the workers, in point order
+                warnings.extend(caught)
+        else:
+            done = []
+            for task in tasks:
+                if progress:
+                    progress(f"point {task[0] + 1}/{len(tasks)} ({task[1]}): {task[2]}")
+                done.append(_validate_task(task) + ([],))
+        records = [rec for rec, _, _ in done]
+        frame = done[0][1] if done else None
         write_text_atomic(out / "validation.json", _dumps(records))
         summary = {"tolerances": TOLERANCES, "bound_m": BOUND, "axis": "x", "robot": robot,
                    "controller": "admittance" if admit else controller, "rate": rate,
@@ -1002,9 +1075,8 @@ def validate_run(run_dir, out_dir, *, points="auto", controller="osc", rate=1000
                    "n_points": len(records), "n_agree": sum(r["agree"] for r in records)}
         if controller == "velocity":
             summary["chatter"] = velocity_chatter(rate=rate, robot=robot)
-        if render and first_rig is not None:
-            summary["render"] = render_frame(first_rig.xml, first_rig.d.qpos,
-                                             out / "frame.png")
+        if render and frame is not None:
+            summary["render"] = render_frame(*frame, out / "frame.png")
     summary["mujoco_warnings"] = len(warnings)
     if write_mujoco_log(out, warnings) and progress:
         progress(f"MuJoCo warned {len(warnings)} times; see {out / 'MUJOCO_LOG.TXT'}")

@@ -182,7 +182,20 @@ def _keep(x):
     outputs all depend on the Hessenberg form, the solve's rows on each rotation) then
     ran several times its arithmetic. A value that leaves a loop is in memory, so x goes
     through a loop of one trip whose count XLA cannot see (``optimization_barrier`` is
-    no fusion barrier: it is removed before fusion). The cost: one pass over x."""
+    no fusion barrier: it is removed before fusion). The cost: one pass over x.
+
+    Floating-point x is instead divided by a 1.0 that XLA cannot see (exact): a division
+    is a costly operation that XLA's fusion does not duplicate into several consumers, so
+    it too is computed once, in memory, and traces and lowers several times faster than
+    a loop (the n = 6 kernel: tracing 0.39 -> 0.31 s, lowering 0.24 -> 0.18 s, its
+    cached executable read 0.33 -> 0.22 s; the kernel as fast). Fusion boundaries
+    move with it, so values move in their last bits (admittance-filter: the equilibrium
+    velocities, exactly 0 in theory, by ~1e-19)."""
+    leaves, tree = jax.tree.flatten(x)
+    leaves = [jnp.asarray(a) for a in leaves]
+    if all(jnp.issubdtype(a.dtype, jnp.floating) for a in leaves):
+        one = jax.lax.optimization_barrier(jnp.asarray(1.0, leaves[0].dtype))
+        return jax.tree.unflatten(tree, [a / one.astype(a.dtype) for a in leaves])
     one = jax.lax.optimization_barrier(jnp.asarray(1, jnp.int32))
 
     def body(i, s):

@@ -607,18 +607,13 @@ def _one_core_worker(parent: int, lock: str) -> None:
     a worker is one core, so the runtime starts under a one-CPU affinity, which is then
     given back to every thread (the scheduler keeps moving workers to idle cores).
     """
-    import ctypes
-    import signal
+    from .._workers import die_with_parent
 
-    with contextlib.suppress(OSError, AttributeError):  # Linux: PR_SET_PDEATHSIG = 1
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
-    if os.getppid() != parent:  # the parent died before the line above
-        os._exit(1)
+    die_with_parent(parent)
     for fd in os.listdir("/proc/self/fd"):
         with contextlib.suppress(OSError):
             if os.readlink(f"/proc/self/fd/{fd}") == lock:
                 os.close(int(fd))
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the run, once
     cpus = os.sched_getaffinity(0)
     os.sched_setaffinity(0, {min(cpus)})
     try:
@@ -677,16 +672,10 @@ def _execute_processes(out, cfg, plan, todo, bar, workers: int) -> int:
 def _kill_workers(pool) -> None:
     """Ctrl-C stops the run at once rather than after the running chunks (a simulated
     chunk can take minutes): a chunk cut short has no marker, so ``--resume`` recomputes
-    it, as after a SIGKILL. ``kill_workers`` is Python >= 3.14's; before it, the pool's
-    process table."""
-    kill = getattr(pool, "kill_workers", None)
-    if kill is not None:
-        kill()
-        return
-    procs = getattr(pool, "_processes", None) or {}
-    for proc in list(procs.values()):
-        with contextlib.suppress(Exception):
-            proc.kill()
+    it, as after a SIGKILL (:func:`hrcmap._workers.kill_workers`)."""
+    from .._workers import kill_workers
+
+    kill_workers(pool)
 
 
 def _execute_threads(out, cfg, plan, todo, bar, workers: int) -> int:

@@ -932,18 +932,6 @@ def _validate_in_worker(task) -> tuple:
     return rec, frame, caught
 
 
-def _worker_init(parent: int) -> None:
-    """A validation worker dies with its parent and leaves Ctrl-C to it."""
-    import ctypes
-    import signal
-
-    with contextlib.suppress(OSError, AttributeError):  # Linux: PR_SET_PDEATHSIG = 1
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
-    if os.getppid() != parent:
-        os._exit(1)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _validate_in_processes(tasks, workers: int, progress) -> list:
     """:func:`_validate_in_worker` over `tasks` on `workers` spawned processes; the results
     in the tasks' order. Spawned, not forked: this process may have started JAX's or
@@ -952,9 +940,11 @@ def _validate_in_processes(tasks, workers: int, progress) -> list:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from .._workers import die_with_parent, kill_workers
+
     pool = ProcessPoolExecutor(max_workers=workers,
                                mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_worker_init, initargs=(os.getpid(),))
+                               initializer=die_with_parent, initargs=(os.getpid(),))
     results = [None] * len(tasks)
     try:
         futures = {pool.submit(_validate_in_worker, t): t for t in tasks}
@@ -965,9 +955,7 @@ def _validate_in_processes(tasks, workers: int, progress) -> list:
                 progress(f"point {task[0] + 1}/{len(tasks)} ({task[1]}): {task[2]} "
                          f"[{n}/{len(tasks)} done]")
     except BaseException:
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            with contextlib.suppress(Exception):
-                proc.kill()
+        kill_workers(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)

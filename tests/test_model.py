@@ -63,6 +63,43 @@ def test_wall_pushes_and_never_pulls():
     assert environment_force(0.101, -1.0, p, "wall") == 0.0
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from(["none", "spring", "wall"]), st.integers(0, 10**6),
+       st.floats(0.0, 50.0), st.floats(-5.0, 5.0))
+def test_the_collected_accelerations_are_the_model_s(environment, seed, K_Rp, K_Rf):
+    # The simulator's RK4 step evaluates Z23 eqs. 2-3 with S, D and the references' terms
+    # formed once (stiffness_damping with explicit gains, as a switched controller holds
+    # them): the same accelerations as the right-hand side, to rounding, in and out of a
+    # wall's contact.
+    import jax
+
+    from hrcmap.sim._coupled import collected_accelerations, stiffness_damping
+
+    rng = np.random.default_rng(seed)
+    p = point({**random_points(1, seed=seed), "K_RE": [rng.uniform(10, 2000)],
+               "D_RE": [rng.uniform(0, 40)], "x_Er": [rng.uniform(-0.1, 0.1)]}, 0)
+    X = rng.normal(scale=0.1, size=4)
+    x_Rr, x_Hr = rng.normal(scale=0.1, size=2)
+    u_R = K_Rp * x_Rr + (K_Rf * p.K_RE * p.x_Er if environment == "spring" else 0.0)
+    with jax.enable_x64(True):  # a fixture would be shared by hypothesis' examples
+        a_R, a_H, _, _ = accelerations(*X, x_Rr, x_Hr, K_Rp, K_Rf, p, environment)
+        SD = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
+        got = collected_accelerations(*X, u_R, p.K_Hp * x_Hr, SD, K_Rf, p, environment)
+    scale = 1.0 + sum(abs(g) for g in (K_Rp, K_Rf * p.K_HR, K_Rf * p.K_RE, p.K_Hp,
+                                       p.K_Hf * p.K_HR, p.K_Rd, p.K_Hd))
+    assert_allclose(np.asarray(got, float), [a_R, a_H], rtol=0, atol=1e-13 * scale)
+
+
+def test_the_gains_given_to_stiffness_damping_replace_the_point_s(x64):
+    from hrcmap.sim._coupled import stiffness_damping
+
+    p = CoupledParams.create(K_Rp=3.0, K_Rf=0.5, K_RE=200.0, D_RE=4.0, **PAPER)
+    q = CoupledParams.create(K_Rp=2.0, K_Rf=1.5, K_RE=200.0, D_RE=4.0, **PAPER)
+    for env in ("none", "spring", "wall"):
+        assert stiffness_damping(p, env, K_Rp=2.0, K_Rf=1.5) == stiffness_damping(q, env)
+        assert stiffness_damping(p, env) == stiffness_damping(p, env, K_Rp=3.0, K_Rf=0.5)
+
+
 def test_axes_matrix_reduces_to_one_axis_and_decouples():
     p = CoupledParams.create(K_Rp=4.0, K_Rf=-1.0, **PAPER)
     A1, _, _ = system_matrices(p)

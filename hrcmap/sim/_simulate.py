@@ -40,8 +40,8 @@ from .._errors import InputError
 from .._x64 import float64
 from .._xla import cpu_compiler_options
 from ._coupled import (
-    accelerations,
     check_environment,
+    collected_accelerations,
     coupling_force,
     environment_force,
     stiffness_damping,
@@ -336,27 +336,44 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
         s, c = _sincos_0_pi(th)
         return rules.K_nor_switch * s, rules.K_nor_switch * c
 
-    def f(t, X, x_Rr, K_Rp, K_Rf):
-        x_R, x_H, v_R, v_H = X
-        x_Hr = x_Hr0 + p.v_Hr * t  # the human's intent is continuous
-        if not switched:  # an unswitched reference ramps continuously (exact integrator too)
-            x_Rr = x_Rr0 + p.v_Rr * t
-        a_R, a_H, _, _ = accelerations(x_R, x_H, v_R, v_H, x_Rr, x_Hr, K_Rp, K_Rf, p,
-                                       environment)
-        return (v_R, v_H, a_R, a_H)
+    # The accelerations in collected form (model.md §1, A X + E X_r + e): S, D and the
+    # references' terms are formed once per run (constant gains) or once per step (the
+    # switched controller's held gains), not at each of the four evaluations of a step.
+    def u_ref(K_Rp, K_Rf, x_Rr):  # K_Rp x_Rr and a spring's rest position through the sensor
+        return K_Rp * x_Rr + K_Rf * p.K_RE * p.x_Er if environment == "spring" else K_Rp * x_Rr
+
+    uH0, uH1 = p.K_Hp * x_Hr0, p.K_Hp * p.v_Hr  # the human's intent is continuous
+    if not switched:  # an unswitched reference ramps continuously (exact integrator too)
+        SD0 = stiffness_damping(p, environment)
+        uR0, uR1 = u_ref(p.K_Rp, p.K_Rf, x_Rr0), p.K_Rp * p.v_Rr
+
+    def f(t, X, u_R, SD, K_Rf):
+        u_H = uH0 + uH1 * t if ramps else uH0
+        a_R, a_H = collected_accelerations(*X, u_R(t), u_H, SD, K_Rf, p, environment)
+        return (X[2], X[3], a_R, a_H)
 
     def step(t, X, sup, th=None):  # RK4 (the exact map is _exact_run's)
-        # The controller samples theta (and so its gains) at the step start and holds them
-        # over the step, like the supervisor's decision: a digital controller's ZOH.
-        K = gains(th)
-        # A switched controller samples its reference (ZOH) as it samples its gains.
-        x_Rr = refs(t, sup)[0] if switched else None
-        k1 = f(t, X, x_Rr, *K)
-        k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), x_Rr,
-               *K)
-        k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), x_Rr,
-               *K)
-        k4 = f(t + dt, tuple(x + dt * k for x, k in zip(X, k3, strict=True)), x_Rr, *K)
+        if switched:
+            # The controller samples theta (and so its gains) at the step start and holds
+            # them over the step, like the supervisor's decision: a digital controller's
+            # ZOH; it samples its reference the same way.
+            K_Rp, K_Rf = gains(th)
+            SD = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
+            held = u_ref(K_Rp, K_Rf, refs(t, sup)[0])
+
+            def u_R(_):
+                return held
+        else:
+            K_Rf, SD = p.K_Rf, SD0
+
+            def u_R(tt):
+                return uR0 + uR1 * tt if ramps else uR0
+        k1 = f(t, X, u_R, SD, K_Rf)
+        k2 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k1, strict=True)), u_R,
+               SD, K_Rf)
+        k3 = f(t + dt / 2, tuple(x + dt / 2 * k for x, k in zip(X, k2, strict=True)), u_R,
+               SD, K_Rf)
+        k4 = f(t + dt, tuple(x + dt * k for x, k in zip(X, k3, strict=True)), u_R, SD, K_Rf)
         return tuple(x + dt / 6 * (a + 2 * b + 2 * c + d)
                      for x, a, b, c, d in zip(X, k1, k2, k3, k4, strict=True))
 

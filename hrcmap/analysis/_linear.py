@@ -95,6 +95,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._x64 import float64
+from .._xla import keep as _keep
 
 __all__ = [
     "LINEAR_ANALYSIS_VARIABLES",
@@ -171,39 +172,6 @@ def _entries(H):
         return H
     n = H.shape[0]
     return [[H[i, j] for j in range(n)] for i in range(n)]
-
-
-def _keep(x):
-    """x (a pytree of arrays) materialised in memory, computed once.
-
-    XLA's CPU fusion has no multi-output fusions: a cheap elementwise value with several
-    consumers is recomputed inside each consumer's loop, with everything it depends on
-    back to the last value in memory. Unrolled code whose values feed many others (the
-    outputs all depend on the Hessenberg form, the solve's rows on each rotation) then
-    ran several times its arithmetic. A value that leaves a loop is in memory, so x goes
-    through a loop of one trip whose count XLA cannot see (``optimization_barrier`` is
-    no fusion barrier: it is removed before fusion). The cost: one pass over x.
-
-    Floating-point x is instead divided by a 1.0 that XLA cannot see (exact): a division
-    is a costly operation that XLA's fusion does not duplicate into several consumers, so
-    it too is computed once, in memory, and traces and lowers several times faster than
-    a loop (the n = 6 kernel: tracing 0.39 -> 0.31 s, lowering 0.24 -> 0.18 s, its
-    cached executable read 0.33 -> 0.22 s; the kernel as fast). Fusion boundaries
-    move with it, so values move in their last bits (admittance-filter: the equilibrium
-    velocities, exactly 0 in theory, by ~1e-19)."""
-    leaves, tree = jax.tree.flatten(x)
-    leaves = [jnp.asarray(a) for a in leaves]
-    if all(jnp.issubdtype(a.dtype, jnp.floating) for a in leaves):
-        one = jax.lax.optimization_barrier(jnp.asarray(1.0, leaves[0].dtype))
-        return jax.tree.unflatten(tree, [a / one.astype(a.dtype) for a in leaves])
-    one = jax.lax.optimization_barrier(jnp.asarray(1, jnp.int32))
-
-    def body(i, s):
-        z = i.astype(jnp.float64 if jax.config.jax_enable_x64 else jnp.float32)  # 0
-        return jax.tree.map(lambda a: a + z.astype(a.dtype) if a.dtype != jnp.bool_
-                            else a | (z != 0), s)
-
-    return jax.lax.fori_loop(jnp.asarray(0, jnp.int32), one, body, x)
 
 
 def _total(xs):

@@ -38,7 +38,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._x64 import float64
-from .._xla import cpu_compiler_options
+from .._xla import cpu_compiler_options, keep
 from ._coupled import (
     check_environment,
     collected_accelerations,
@@ -357,9 +357,13 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
             # The controller samples theta (and so its gains) at the step start and holds
             # them over the step, like the supervisor's decision: a digital controller's
             # ZOH; it samples its reference the same way.
-            K_Rp, K_Rf = gains(th)
-            SD = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
+            # The gains in memory, computed once a step (keep): otherwise XLA recomputes
+            # theta, its sine and cosine and the supervisor's decision inside each of the
+            # step's four per-component loops (~120 of each loop's ~180 operations).
+            # Measured, one core, Fig. 7's workspace rule: 2.5e7 -> 3.5e7 point-steps/s.
+            K_Rp, K_Rf = keep(gains(th))
             held = u_ref(K_Rp, K_Rf, refs(t, sup)[0])
+            SD = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
 
             def u_R(_):
                 return held

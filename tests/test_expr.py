@@ -264,7 +264,9 @@ def trees(draw, depth=0):
         if pick <= 2:
             return ("name", draw(st.sampled_from(TREE_NAMES)))
         if pick == 3:
-            return ("num", draw(st.floats(-10, 10, allow_nan=False)))
+            # No subnormal constants: XLA:CPU flushes them to zero (log(2.2e-313) is -inf
+            # under JAX, -719 in numpy), a property of the backend, not of the evaluator.
+            return ("num", draw(st.floats(-10, 10, allow_nan=False, allow_subnormal=False)))
         return ("num", draw(st.integers(-5, 5))) if pick == 4 else ("pi",)
     kind = draw(st.sampled_from(("bin", "bin", "bin", "neg", "pos", "pow", "fn")))
     if kind == "bin":

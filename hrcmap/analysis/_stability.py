@@ -290,11 +290,25 @@ def _root_from_resolvent(a1, a2, a3, a4, m):
     pr = poly(r)
     for _ in range(2):
         dp = ((4.0 * r + 3.0 * a) * r + 2.0 * b) * r + c
-        rn = r - pr / jnp.where(dp == 0, 1.0, dp)
+        rn = r - _cdiv(pr, jnp.where(dp == 0, 1.0, dp))
         pn = poly(rn)
-        good = (dp != 0) & jnp.isfinite(rn) & (jnp.abs(pn) < jnp.abs(pr))
+        good = (dp != 0) & jnp.isfinite(rn) & (_abs2(pn) < _abs2(pr))
         r, pr = jnp.where(good, rn, r), jnp.where(good, pn, pr)
     return r * sig
+
+
+def _cdiv(x, y):
+    """x / y for complex arrays by the textbook formula: XLA's complex division guards
+    against overflow and underflow with scalings and branches, which cost a sixth of the
+    kernel here; the scaled quartic's values (:func:`_scaled`) are of order one."""
+    yr, yi = y.real, y.imag
+    den = yr * yr + yi * yi
+    return jax.lax.complex((x.real * yr + x.imag * yi) / den, (x.imag * yr - x.real * yi) / den)
+
+
+def _abs2(z):
+    """|z|^2: compares as |z| does, without complex abs's scaled square root."""
+    return z.real * z.real + z.imag * z.imag
 
 
 def _instability(stable, root, a1, a2, a3, a4):

@@ -142,14 +142,13 @@ def stiffness_damping(p: CoupledParams, environment: str = "none", K_Rp=None, K_
     """
     K_Rp = p.K_Rp if K_Rp is None else K_Rp
     K_Rf = p.K_Rf if K_Rf is None else K_Rf
-    spring = environment == "spring"
-    # Without a spring its terms are left out rather than added as zeros: the same values
-    # for finite gains, and a shared K_Rd stays a scalar where K_Rf varies per point.
-    s11 = K_Rp + K_Rf * (p.K_HR + p.K_RE) if spring else K_Rp + K_Rf * p.K_HR
+    k_env = p.K_RE if environment == "spring" else 0.0
+    d_env = p.D_RE if environment == "spring" else 0.0
+    s11 = K_Rp + K_Rf * (p.K_HR + k_env)
     s12 = K_Rf * p.K_HR
     s21 = p.K_Hf * p.K_HR
     s22 = p.K_Hp + p.K_Hf * p.K_HR
-    return s11, s12, s21, s22, p.K_Rd + K_Rf * p.D_RE if spring else p.K_Rd, p.K_Hd
+    return s11, s12, s21, s22, p.K_Rd + K_Rf * d_env, p.K_Hd
 
 
 def collected_accelerations(x_R, x_H, v_R, v_H, u_R, u_H, SD, K_Rf, p: CoupledParams,

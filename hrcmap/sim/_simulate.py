@@ -342,9 +342,16 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
     def u_ref(K_Rp, K_Rf, x_Rr):  # K_Rp x_Rr and a spring's rest position through the sensor
         return K_Rp * x_Rr + K_Rf * p.K_RE * p.x_Er if environment == "spring" else K_Rp * x_Rr
 
+    def form(K_Rp, K_Rf):  # S and D (model.md §1) under the gains K_Rp, K_Rf
+        s11, s12, s21, s22, d1, d2 = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
+        # Without a spring D's robot entry is K_Rd (stiffness_damping adds K_Rf * 0, a form
+        # the analysis' last bits depend on): a shared K_Rd stays one scalar instead of a
+        # row per point that the step reads at every evaluation.
+        return s11, s12, s21, s22, d1 if environment == "spring" else p.K_Rd, d2
+
     uH0, uH1 = p.K_Hp * x_Hr0, p.K_Hp * p.v_Hr  # the human's intent is continuous
     if not switched:  # an unswitched reference ramps continuously (exact integrator too)
-        SD0 = stiffness_damping(p, environment)
+        SD0 = form(p.K_Rp, p.K_Rf)
         uR0, uR1 = u_ref(p.K_Rp, p.K_Rf, x_Rr0), p.K_Rp * p.v_Rr
 
     def f(t, X, u_R, SD, K_Rf):
@@ -363,7 +370,7 @@ def _simulate_point(p: CoupledParams, rules: SwitchRules, X0, terms=None, *, env
             # Measured, one core, Fig. 7's workspace rule: 2.5e7 -> 3.5e7 point-steps/s.
             K_Rp, K_Rf = keep(gains(th))
             held = u_ref(K_Rp, K_Rf, refs(t, sup)[0])
-            SD = stiffness_damping(p, environment, K_Rp=K_Rp, K_Rf=K_Rf)
+            SD = form(K_Rp, K_Rf)
 
             def u_R(_):
                 return held

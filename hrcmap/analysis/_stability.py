@@ -471,13 +471,12 @@ def _stage_resolvent(p, environment):
 
 
 def _stage_root(p, environment, m):
-    return _root_from_resolvent(*_coefficients(p, environment), m)
-
-
-def _stage_outputs(p, environment, root):
-    a1, a2, a3, a4 = _coefficients(p, environment)
-    return {"spectral_abscissa": root.real,
-            "instability": _instability(hurwitz(a1, a2, a3, a4)[0], root, a1, a2, a3, a4)}
+    """spectral abscissa + i instability (as a float): one output, so that one loop
+    computes both, the root scale that both read once (XLA's CSE merges the two)."""
+    a = _coefficients(p, environment)
+    root = _root_from_resolvent(*a, m)
+    kind = _instability(hurwitz(*a)[0], root, *a)
+    return jax.lax.complex(root.real, kind.astype(root.real.dtype))
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
@@ -494,8 +493,10 @@ def _analyze_jit(p, environment, abscissa, batched, size):
     out = batch(analyze_point, size, p, environment, abscissa and size <= _TILE)
     if not abscissa or size <= _TILE:
         return out
-    # The root in three loops over tiles, each with one output (m, the complex root, the
-    # two variables): XLA fuses a one-output loop body into one pass, where in one
+    # The root in two loops over tiles, each with one output (m; the abscissa and the
+    # instability packed as one complex array): XLA fuses a one-output loop body into one
+    # pass (a third loop for the instability read the root and recomputed the root
+    # scale: 87 -> 81 ns a point without it, the same bits), where in one
     # function it splits the root finder into some thirty loops and recomputes the
     # costly values (the resolvent's cosine: 9 times) in each loop that reads them.
     # Only the root: tiling the cheap variables changes XLA's fusion of them, hence
@@ -514,9 +515,8 @@ def _analyze_jit(p, environment, abscissa, batched, size):
         return jax.lax.map(body, (xs, *carry))
 
     m = stage(_stage_resolvent)
-    root = stage(_stage_root, m)
-    roots = stage(_stage_outputs, root)
-    return out | {k: v.reshape(tiles * _TILE)[:size] for k, v in roots.items()}
+    both = stage(_stage_root, m).reshape(tiles * _TILE)[:size]
+    return out | {"spectral_abscissa": both.real, "instability": both.imag.astype(jnp.int8)}
 
 
 def _kernel_size(m: int) -> int:

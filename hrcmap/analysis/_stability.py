@@ -530,6 +530,21 @@ def _kernel_size(m: int) -> int:
     return -(-m // _TILE) * _TILE
 
 
+#: Shared values as JAX scalars, by their bits: a sweep's chunks pass the same dozen
+#: fixed parameters to every kernel call, and converting one costs ~70 us.
+_SCALARS: dict = {}
+
+
+def _scalar(v):
+    key = np.float64(v).tobytes()
+    hit = _SCALARS.get(key)
+    if hit is None:
+        if len(_SCALARS) > 4096:  # a bound for a long-lived process of many values
+            _SCALARS.clear()
+        hit = _SCALARS[key] = jnp.asarray(v, dtype=jnp.float64)
+    return hit
+
+
 @float64
 def analyze(p: CoupledParams, environment: str = "none",
             abscissa: bool = True, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
@@ -565,7 +580,7 @@ def analyze(p: CoupledParams, environment: str = "none",
         m = min(size, n - lo)
         # Pad the last chunk (one compiled kernel for all chunks); slices need no copy.
         sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), n - 1)
-        pc = CoupledParams(**{k: jnp.asarray(v[sel] if k in varying else v)
+        pc = CoupledParams(**{k: jnp.asarray(v[sel]) if k in varying else _scalar(v)
                               for k, v in flat.items()})
         out = _analyze_jit(pc, environment, bool(abscissa), frozenset(varying), size)
         parts.append({k: np.asarray(v)[:m] for k, v in out.items()})

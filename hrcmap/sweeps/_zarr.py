@@ -278,16 +278,26 @@ def _write_local_chunk(array_dir, region: tuple[slice, ...], value) -> bool:
         return None
     data = chunk.reshape(-1).view(np.uint8)
     encoded = blosc.encode(data) if blosc is not None else data
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.parent not in _FOLDERS:  # one mkdir a folder and process, not one a chunk file
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _FOLDERS.add(path.parent)
     tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex}.partial")
     try:
-        with open(tmp, "wb") as fh:
-            fh.write(encoded)
+        try:
+            tmp.write_bytes(encoded)
+        except FileNotFoundError:  # the folder was removed since (a store made again)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_bytes(encoded)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     return bytes(encoded)
+
+
+#: Chunk folders this process made or found (a failed mkdir of an existing folder was
+#: ~0.13 ms, 12 a chunk of the analysis variables: ~3 % of a chunk's time).
+_FOLDERS: set = set()
 
 
 def _open_group(run_dir, mode: str):

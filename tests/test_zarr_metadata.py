@@ -204,6 +204,27 @@ def test_local_chunk_writes_follow_zarrs_write_empty_chunks(tmp_path):
     assert "stable/c/0/0/0" in _files(new)
 
 
+def test_a_chunk_folder_removed_after_a_write_is_made_again(tmp_path):
+    """Chunk folders are made once per process: a store removed and made again at the
+    same path (a folder the process made before is gone) is still written, the same
+    bytes as zarr's."""
+    import shutil
+
+    ref, new = tmp_path / "ref", tmp_path / "new"
+    region = (slice(0, 4), slice(0, 5), slice(0, 1))
+    values = _chunk_values(np.random.default_rng(3), (4, 5, 1))
+    create_store(new, DIMS, COORDS, CHUNKS, VARIABLES, ATTRS)
+    write_chunk(new, DIMS, region, values)
+    assert (new / STORE / "stable" / "c" / "0" / "0") in _zarr._FOLDERS
+    shutil.rmtree(new)
+    for run in (ref, new):
+        create_store(run, DIMS, COORDS, CHUNKS, VARIABLES, ATTRS)
+    _zarr_write(ref, region, values)
+    write_chunk(new, DIMS, region, values)
+    _assert_same(ref, new)
+    assert "stable/c/0/0/0" in _files(new)
+
+
 def test_a_zstd_store_is_written_by_zarr(tmp_path):
     """A layout the direct writer does not handle (an older run's zstd) goes through zarr."""
     import zarr

@@ -21,8 +21,10 @@ Speed (issue 13): one kernel per batch, compiled with XLA's classic CPU loop emi
 step per loop iteration, the leaves shared by every point held as scalars, and the batch
 run in tiles of :data:`TILE` points (their state stays in cache). The exact integrator's
 time loop has its own batching rule (:func:`_exact_run`): a tile of :data:`TILE_EXACT`
-points is one (5, points) array, stepped by one fused kernel per step. Results are
-float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
+points is one (5, points) array, stepped by one fused kernel per step. RK4 reads the
+accelerations in collected form (S, D and the references' terms formed once per run, or
+once per step where a switched controller holds its gains, those gains in memory).
+Results are float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
 them together, so the last bits (about 1e-15 relative) can change with the JAX version or
 with a leaf passed per point rather than shared.
 """

@@ -24,9 +24,9 @@ time loop has its own batching rule (:func:`_exact_run`): a tile of :data:`TILE_
 points is one (5, points) array, stepped by one fused kernel per step. RK4 reads the
 accelerations in collected form (S, D and the references' terms formed once per run, or
 once per step where a switched controller holds its gains, those gains in memory).
-Results are float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its fusion puts
-them together, so the last bits (about 1e-15 relative) can change with the JAX version or
-with a leaf passed per point rather than shared.
+Results are float64 to rounding; XLA contracts a*b + c into fused multiply-adds where its
+fusion puts them together, so the last bits (about 1e-15 relative) can change with the JAX
+version or with a leaf passed per point rather than shared.
 """
 
 from __future__ import annotations

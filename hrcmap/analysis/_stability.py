@@ -472,7 +472,8 @@ def _stage_resolvent(p, environment):
 
 def _stage_root(p, environment, m):
     """spectral abscissa + i instability (as a float): one output, so that one loop
-    computes both, the root scale that both read once (XLA's CSE merges the two)."""
+    computes both from the same coefficients and root (a separate loop for the
+    instability read the root back and computed the root scale again)."""
     a = _coefficients(p, environment)
     root = _root_from_resolvent(*a, m)
     kind = _instability(hurwitz(*a)[0], root, *a)

@@ -164,7 +164,8 @@ def collected_accelerations(x_R, x_H, v_R, v_H, u_R, u_H, SD, K_Rf, p: CoupledPa
     evaluates it four times a step; with S, D and the references' terms formed once (per
     run where the gains are constant, per step where a switched controller holds them),
     XLA's fused step has a tenth fewer arithmetic operations (224 instead of 252 for a
-    K_Rp x K_Rf map) and runs ~12 % faster than with the forces formed at each evaluation.
+    K_Rp x K_Rf map) and ran 1.17-1.19e8 point-steps/s on one core where forming the forces
+    at each evaluation ran 0.90-0.97e8 (``benchmarks/bench_core.py --only kernels``).
 
     **Arguments:**
 

@@ -1,12 +1,13 @@
 """Worker processes shared by the sweep executor and ``hrcmap validate``: a worker dies
-with its parent and leaves Ctrl-C to it, and the parent can stop its pool at once."""
+with its parent and leaves Ctrl-C to it, and the parent can stop its pool at once; a
+sweep's worker keeps the memory its chunks free for the next chunk."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 
-__all__ = ["die_with_parent", "kill_workers"]
+__all__ = ["die_with_parent", "keep_freed_memory", "kill_workers"]
 
 
 def die_with_parent(parent: int) -> None:
@@ -27,6 +28,42 @@ def die_with_parent(parent: int) -> None:
     if os.getppid() != parent:  # the parent died before the line above
         os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+#: glibc's ``mallopt`` parameters (``<malloc.h>``).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def keep_freed_memory(trim: int = 1 << 30, mmap: int = 32 << 20) -> bool:
+    """In a worker process: keep freed memory for reuse instead of giving it back to the
+    system (glibc's ``mallopt``; elsewhere a no-op).
+
+    Every chunk allocates and frees the same buffers (an analysis chunk of 262 144 points:
+    ~16 MiB of inputs and outputs in 2 MiB arrays). glibc's adaptive thresholds, in the
+    state a forked worker inherits, sometimes trim that memory back to the system after each
+    chunk, and the next chunk faults it in again page by page: ~4200 page faults a chunk in
+    about half the runs, which then took ~20 % longer (a 3.2e7-point analysis sweep on the
+    2-core machine, 2 workers: 5.6-5.9 s against 4.5-4.8 s). Fixed thresholds end that:
+    blocks up to `mmap` bytes come from the heap, and up to `trim` bytes of freed heap stay
+    mapped. A worker's peak memory is unchanged; it does not shrink between chunks.
+
+    **Arguments:**
+
+    - `trim`: ``M_TRIM_THRESHOLD``, the freed bytes at the heap's top kept mapped.
+    - `mmap`: ``M_MMAP_THRESHOLD``, the size from which a block is mapped on its own (and
+      unmapped when freed); glibc accepts at most 32 MiB.
+
+    **Returns:** whether both thresholds were set.
+    """
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mapped, trimmed = mallopt(_M_MMAP_THRESHOLD, mmap), mallopt(_M_TRIM_THRESHOLD, trim)
+    return bool(mapped and trimmed)
 
 
 def kill_workers(pool) -> None:

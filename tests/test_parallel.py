@@ -323,10 +323,48 @@ def test_ctrl_c_stops_at_once_says_one_line_and_resume_completes(reference, tmp_
     assert lines == ["error: interrupted: the chunks finished so far are kept; rerun it with "
                      "--resume to finish"], stdout + stderr
     assert not Path(f"/proc/{paused}").exists()  # the worker went with the run
-    done = {int(p.name.split(".")[0]) for p in (out / "chunks").glob("*.done")}
+    # (a marker being written when the worker was killed leaves its temporary ".N.*.done")
+    done = {int(p.stem) for p in (out / "chunks").glob("*.done") if p.stem.isdigit()}
     assert 0 in done and 1 not in done
     res = cli_process(out, log, jax_cache, "--workers", 2, "--resume")
     assert res.returncode == 0, res.stdout + res.stderr
     man = json.loads((out / "manifest.json").read_text())
     assert man["complete"] and man["last_session"]["chunks"] == 6 - len(done)
     assert chunk_files(out) == chunk_files(reference)
+
+
+#: In a fresh interpreter: the page faults of allocating and freeing 50 arrays of 2 MiB,
+#: four times, after a sweep worker's initialiser (or none, the control).
+_FAULTS = textwrap.dedent("""
+    import json, os, resource, sys
+    import numpy as np
+    from hrcmap.sweeps import _run
+
+    if sys.argv[1] == "worker":
+        _run._one_core_worker(os.getppid(), "/no/such/lock")
+
+    def faults():
+        f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        blocks = [np.ones(1 << 18) for _ in range(50)]
+        del blocks
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+    print(json.dumps([faults() for _ in range(4)]))
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_a_worker_reuses_the_memory_its_chunks_free():
+    """A chunk's freed buffers stay mapped in a worker (hrcmap._workers.keep_freed_memory):
+    the same allocations again fault no page in, where glibc's defaults give 100 MiB back
+    and fault it in again every round (the control, without the worker's initialiser)."""
+    def rounds(how):
+        proc = subprocess.run([sys.executable, "-c", _FAULTS, how], capture_output=True,
+                              text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert proc.returncode == 0, proc.stderr
+        return json.loads(proc.stdout.splitlines()[-1])
+
+    pages = 50 * (2 << 20) // os.sysconf("SC_PAGE_SIZE")
+    worker, control = rounds("worker"), rounds("control")
+    assert all(f < pages // 20 for f in worker[1:]), worker
+    assert all(f > pages // 2 for f in control[1:]), control

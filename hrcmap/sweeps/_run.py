@@ -597,7 +597,8 @@ def _fork_safe() -> bool:
 
 def _one_core_worker(parent: int, lock: str) -> None:
     """Initialise a worker process: it dies with its parent, does not hold the run's lock,
-    leaves Ctrl-C to the parent, and runs one core's worth of JAX.
+    leaves Ctrl-C to the parent, runs one core's worth of JAX, and keeps the memory a chunk
+    frees for the next one (:func:`hrcmap._workers.keep_freed_memory`).
 
     A parent killed mid-run (SIGKILL, out of memory) takes its workers with it, so that no
     orphan goes on writing while ``--resume`` runs; and the lock's file descriptor, which a
@@ -607,9 +608,10 @@ def _one_core_worker(parent: int, lock: str) -> None:
     a worker is one core, so the runtime starts under a one-CPU affinity, which is then
     given back to every thread (the scheduler keeps moving workers to idle cores).
     """
-    from .._workers import die_with_parent
+    from .._workers import die_with_parent, keep_freed_memory
 
     die_with_parent(parent)
+    keep_freed_memory()
     for fd in os.listdir("/proc/self/fd"):
         with contextlib.suppress(OSError):
             if os.readlink(f"/proc/self/fd/{fd}") == lock:

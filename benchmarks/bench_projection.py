@@ -55,7 +55,7 @@ from hrcmap.sweeps._zarr import write_chunk
 
 #: name -> (extra TOML, the two chunk sizes measured, (a, b) grid shape).
 WORKLOADS = {
-    "analysis": ("", (1 << 16, 1 << 18), (1024, 1280)),
+    "analysis": ("", (1 << 17, 1 << 19), (2048, 1280)),
     "step": ('[simulate]\nduration = 5.0\ndt = 0.001\nscenario = "step"\n',
              (1 << 11, 1 << 13), (256, 160)),
     "switched": ('[simulate]\nduration = 5.0\ndt = 0.001\nscenario = "fig7_workspace"\n',

@@ -124,8 +124,11 @@ class Coupled(Kind):
         return out
 
     def chunk_points(self, cfg) -> int:
-        # Analysis: ~200 B a point; simulation keeps a few hundred samples a point.
-        return 1 << 13 if cfg.simulate is not None else 1 << 18
+        # Analysis: ~200 B a point; simulation keeps a few hundred samples a point. An
+        # analysis chunk's fixed costs (a kernel call, 12 files and a marker) made 2**18
+        # points ~12 % slower a point than 2**19 on one core; 2**20 gained ~2 % more, with
+        # half as many chunks to share between workers.
+        return 1 << 13 if cfg.simulate is not None else 1 << 19
 
     def scenario(self, cfg):
         """The run's :class:`hrcmap.sim.Scenario` (None for an analysis-only run)."""

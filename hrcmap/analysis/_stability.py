@@ -531,6 +531,19 @@ def _kernel_size(m: int) -> int:
     return -(-m // _TILE) * _TILE
 
 
+def _padded(v: np.ndarray, lo: int, m: int, size: int) -> np.ndarray:
+    """`v[lo:lo + m]` repeated at its last value up to `size` points: the last chunk runs
+    the kernel compiled for all of them. A slice needs no copy; the padding is two block
+    copies (a fancy index that repeated the last index cost ~2.5 ms a 2**19-point chunk)."""
+    part = v[lo:lo + m]
+    if m == size:
+        return part
+    out = np.empty(size, dtype=v.dtype)
+    out[:m] = part
+    out[m:] = part[-1]
+    return out
+
+
 #: Shared values as JAX scalars, by their bits: a sweep's chunks pass the same dozen
 #: fixed parameters to every kernel call, and converting one costs ~70 us.
 _SCALARS: dict = {}
@@ -579,10 +592,8 @@ def analyze(p: CoupledParams, environment: str = "none",
     parts = []
     for lo in range(0, n, size):
         m = min(size, n - lo)
-        # Pad the last chunk (one compiled kernel for all chunks); slices need no copy.
-        sel = slice(lo, lo + m) if m == size else np.minimum(np.arange(lo, lo + size), n - 1)
-        pc = CoupledParams(**{k: jnp.asarray(v[sel]) if k in varying else _scalar(v)
-                              for k, v in flat.items()})
+        pc = CoupledParams(**{k: jnp.asarray(_padded(v, lo, m, size)) if k in varying
+                              else _scalar(v) for k, v in flat.items()})
         out = _analyze_jit(pc, environment, bool(abscissa), frozenset(varying), size)
         parts.append({k: np.asarray(v)[:m] for k, v in out.items()})
     if len(parts) == 1:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 import os
 
-__all__ = ["die_with_parent", "keep_freed_memory", "kill_workers"]
+__all__ = ["die_with_parent", "keep_freed_memory", "kill_workers", "one_malloc_arena"]
 
 
 def die_with_parent(parent: int) -> None:
@@ -31,7 +31,37 @@ def die_with_parent(parent: int) -> None:
 
 
 #: glibc's ``mallopt`` parameters (``<malloc.h>``).
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -3, -8
+
+
+def _mallopt():
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return None
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    return mallopt
+
+
+def one_malloc_arena() -> bool:
+    """In the ``hrcmap`` process, before any thread starts: every thread allocates from
+    glibc's main arena (``M_ARENA_MAX`` = 1; elsewhere a no-op), it and the workers it forks.
+
+    A thread's own arena is a chain of heaps of at most 64 MiB, and glibc unmaps a heap
+    once it is empty, whatever the trim threshold (:func:`keep_freed_memory`) says: XLA's
+    compute thread allocates a chunk's outputs (~30 MiB for a 2**19-point analysis chunk),
+    and in about one worker run in eight its arena gave a heap back after each chunk, for
+    ~3200 page faults a chunk (that worker ~20 % slower). The main arena is one heap that
+    only the trim threshold shrinks. The threads allocate rarely and in large blocks, so
+    sharing one arena's lock costs nothing measurable. Set before any thread starts
+    (arenas already made stay, and a new thread may be given one of them).
+
+    **Returns:** whether it was set.
+    """
+    mallopt = _mallopt()
+    return bool(mallopt and mallopt(_M_ARENA_MAX, 1))
 
 
 def keep_freed_memory(trim: int = 1 << 30, mmap: int = 32 << 20) -> bool:
@@ -55,13 +85,9 @@ def keep_freed_memory(trim: int = 1 << 30, mmap: int = 32 << 20) -> bool:
 
     **Returns:** whether both thresholds were set.
     """
-    import ctypes
-
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError):  # not glibc
+    mallopt = _mallopt()
+    if mallopt is None:
         return False
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mapped, trimmed = mallopt(_M_MMAP_THRESHOLD, mmap), mallopt(_M_TRIM_THRESHOLD, trim)
     return bool(mapped and trimmed)
 

@@ -333,38 +333,57 @@ def test_ctrl_c_stops_at_once_says_one_line_and_resume_completes(reference, tmp_
     assert chunk_files(out) == chunk_files(reference)
 
 
-#: In a fresh interpreter: the page faults of allocating and freeing 50 arrays of 2 MiB,
-#: four times, after a sweep worker's initialiser (or none, the control).
+#: In a fresh interpreter, after a sweep worker's set-up (``worker``: the command's
+#: one_malloc_arena, then the pool's initialiser), after the initialiser alone
+#: (``initialiser``) or after none (``control``): the page faults of allocating and freeing
+#: 100 MiB in 2 MiB blocks on this thread, then 80 MiB in 4 MiB blocks on a new thread each
+#: round (as XLA's compute thread makes a chunk's outputs), four rounds each.
 _FAULTS = textwrap.dedent("""
-    import json, os, resource, sys
+    import json, os, resource, sys, threading
     import numpy as np
+    from hrcmap import _workers
     from hrcmap.sweeps import _run
 
     if sys.argv[1] == "worker":
+        _workers.one_malloc_arena()
+    if sys.argv[1] in ("worker", "initialiser"):
         _run._one_core_worker(os.getppid(), "/no/such/lock")
 
-    def faults():
+    def faults(make):
         f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        blocks = [np.ones(1 << 18) for _ in range(50)]
+        blocks = make()
         del blocks
         return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
 
-    print(json.dumps([faults() for _ in range(4)]))
+    def on_a_thread():
+        box = []
+        t = threading.Thread(target=lambda: box.append([np.ones(1 << 19) for _ in range(20)]))
+        t.start()
+        t.join()
+        return box.pop()
+
+    here = [faults(lambda: [np.ones(1 << 18) for _ in range(50)]) for _ in range(4)]
+    print(json.dumps({"here": here, "thread": [faults(on_a_thread) for _ in range(4)]}))
 """)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
 def test_a_worker_reuses_the_memory_its_chunks_free():
-    """A chunk's freed buffers stay mapped in a worker (hrcmap._workers.keep_freed_memory):
-    the same allocations again fault no page in, where glibc's defaults give 100 MiB back
-    and fault it in again every round (the control, without the worker's initialiser)."""
+    """A chunk's freed buffers stay mapped in a worker (hrcmap._workers): the same
+    allocations again fault no page in, on the worker's thread and on a new thread, where
+    glibc's defaults give the memory back and fault it in again (the controls: without
+    any set-up, each round; with the initialiser's thresholds but a thread's own arena,
+    whose emptied 64 MiB heaps glibc unmaps, in some rounds)."""
     def rounds(how):
         proc = subprocess.run([sys.executable, "-c", _FAULTS, how], capture_output=True,
                               text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout.splitlines()[-1])
 
-    pages = 50 * (2 << 20) // os.sysconf("SC_PAGE_SIZE")
-    worker, control = rounds("worker"), rounds("control")
-    assert all(f < pages // 20 for f in worker[1:]), worker
-    assert all(f > pages // 2 for f in control[1:]), control
+    page = os.sysconf("SC_PAGE_SIZE")
+    here, thread = 100 * 2**20 // page, 80 * 2**20 // page
+    worker, initialiser, control = rounds("worker"), rounds("initialiser"), rounds("control")
+    assert all(f < here // 20 for f in worker["here"][1:]), worker
+    assert all(f < thread // 20 for f in worker["thread"][1:]), worker
+    assert all(f > here // 2 for f in control["here"][1:]), control
+    assert sum(initialiser["thread"][1:]) > thread // 20, initialiser

@@ -136,7 +136,10 @@ def main(argv=None):
 
     - `argv`: the arguments (default: ``sys.argv[1:]``).
     """
+    from .._workers import one_malloc_arena
+
     global _OWN_PROCESS
     _OWN_PROCESS = True
+    one_malloc_arena()  # before any thread starts (zarr's, JAX's)
     _compilation_cache()
     cli.main(args=argv, prog_name="hrcmap", standalone_mode=True)

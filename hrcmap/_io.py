@@ -68,21 +68,25 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+def write_bytes_atomic(path: str | Path, data: bytes, sync: bool = True) -> Path:
     """Write `data` to `path` atomically (a temporary file renamed over it, module docstring).
 
     **Arguments:**
 
     - `path`: the file to write; its folder must exist; a symbolic link there is replaced.
     - `data`: the bytes.
+    - `sync`: ``fsync`` the file before the rename (default), so that a crash of the
+      machine leaves the old file or the whole new one; without it (a file whose loss
+      costs only recomputation) the rename can outlive the data.
 
     **Returns:** `path` as a :class:`~pathlib.Path`.
     """
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
+        if sync:
+            fh.flush()
+            os.fsync(fh.fileno())
     return path
 
 

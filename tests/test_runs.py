@@ -159,6 +159,22 @@ def test_legacy_empty_marker_is_not_trusted(config, reference, tmp_path):
     assert cli_run("check", run).exit_code == 0
 
 
+def test_marker_cut_short_by_a_crash_is_recomputed(config, reference, tmp_path):
+    """Markers are written without fsync (write_marker): a machine's crash can leave one
+    cut short, or one whose chunk files never reached the disk; --resume recomputes both."""
+    run = copy_run(reference, tmp_path / "run")
+    text = (run / "chunks" / "1.done").read_text()
+    (run / "chunks" / "1.done").write_text(text[: len(text) // 3])
+    target = next(p for p in (run / "sweep.zarr").rglob("c/3/*") if p.is_file())
+    target.write_bytes(b"")  # its data lost, its marker kept
+    res = cli_run("check", run)
+    assert res.exit_code == 1 and "chunk 1: its marker holds no checksums" in res.output
+    assert "chunk 3: the chunk file of" in res.output
+    assert sweep(config, run, "--resume").exit_code == 0
+    assert tree_digest(run / "sweep.zarr") == tree_digest(reference / "sweep.zarr")
+    assert cli_run("check", run).exit_code == 0
+
+
 def test_truncated_manifest(config, reference, tmp_path):
     run = copy_run(reference, tmp_path / "run")
     text = (run / "manifest.json").read_text()

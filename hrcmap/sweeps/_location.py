@@ -228,16 +228,16 @@ class Location:
         if self.is_local:
             self.path.mkdir(parents=parents, exist_ok=exist_ok)
 
-    def write_bytes(self, data: bytes) -> None:
-        """Replace the file with `data` atomically (local: :mod:`hrcmap._io`; remote: one
-        PUT, which replaces the object whole)."""
+    def write_bytes(self, data: bytes, sync: bool = True) -> None:
+        """Replace the file with `data` atomically (local: :mod:`hrcmap._io`, with ``fsync``
+        unless `sync` is False; remote: one PUT, which replaces the object whole)."""
         if self.is_local:
-            write_bytes_atomic(self.path, data)
+            write_bytes_atomic(self.path, data, sync=sync)
         else:
             self._remote(self.fs.pipe_file, self.root, data)
 
-    def write_text(self, text: str, encoding: str = "utf-8") -> None:
-        self.write_bytes(text.encode(encoding))
+    def write_text(self, text: str, encoding: str = "utf-8", sync: bool = True) -> None:
+        self.write_bytes(text.encode(encoding), sync=sync)
 
     def unlink(self, missing_ok: bool = False) -> None:
         if self.is_local:

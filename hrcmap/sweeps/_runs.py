@@ -381,7 +381,7 @@ def write_marker(run_dir, chunk_id: int, record: dict) -> None:
     Without ``fsync``, as the chunk files it vouches for: a crash of the machine can leave
     a marker missing or empty, or one whose files were lost, and ``--resume`` (which
     re-hashes every marked chunk) recomputes those chunks; syncing each marker made a
-    2-worker analysis sweep ~5 % slower and guaranteed nothing more.
+    2-worker analysis sweep 3-6 % slower and guaranteed nothing more.
     """
     (location(run_dir) / MARKERS / f"{chunk_id}.done").write_text(
         json.dumps({"chunk": chunk_id, "variables": record}, sort_keys=True), sync=False)

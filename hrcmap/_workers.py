@@ -68,12 +68,13 @@ def keep_freed_memory(trim: int = 1 << 30, mmap: int = 32 << 20) -> bool:
     """In a worker process: keep freed memory for reuse instead of giving it back to the
     system (glibc's ``mallopt``; elsewhere a no-op).
 
-    Every chunk allocates and frees the same buffers (an analysis chunk of 262 144 points:
-    ~16 MiB of inputs and outputs in 2 MiB arrays). glibc's adaptive thresholds, in the
-    state a forked worker inherits, sometimes trim that memory back to the system after each
-    chunk, and the next chunk faults it in again page by page: ~4200 page faults a chunk in
-    about half the runs, which then took ~20 % longer (a 3.2e7-point analysis sweep on the
-    2-core machine, 2 workers: 5.6-5.9 s against 4.5-4.8 s). Fixed thresholds end that:
+    Every chunk allocates and frees the same buffers (an analysis chunk of 2**18 points:
+    ~16 MiB of inputs and outputs in 2 MiB arrays; twice that at the default 2**19).
+    glibc's adaptive thresholds, in the state a forked worker inherits, sometimes trim that
+    memory back to the system after each chunk, and the next chunk faults it in again page
+    by page: ~4200 page faults a 2**18-point chunk in about half the runs, which then took
+    ~20 % longer (a 3.2e7-point analysis sweep on the 2-core machine, 2 workers: 5.6-5.9 s
+    against 4.5-4.8 s). Fixed thresholds end that:
     blocks up to `mmap` bytes come from the heap, and up to `trim` bytes of freed heap stay
     mapped. A worker's peak memory is unchanged; it does not shrink between chunks.
 

@@ -16,6 +16,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
@@ -165,11 +166,15 @@ def test_marker_cut_short_by_a_crash_is_recomputed(config, reference, tmp_path):
     run = copy_run(reference, tmp_path / "run")
     text = (run / "chunks" / "1.done").read_text()
     (run / "chunks" / "1.done").write_text(text[: len(text) // 3])
-    target = next(p for p in (run / "sweep.zarr").rglob("c/3/*") if p.is_file())
-    target.write_bytes(b"")  # its data lost, its marker kept
+    man = json.loads((run / "manifest.json").read_text())
+    grid = [-(-n // c) for n, c in zip(man["shape"], man["chunks"], strict=True)]
+    key = "/".join(["c", *map(str, np.unravel_index(3, grid))])  # chunk 3, C order
+    lost = run / "sweep.zarr" / "det_S" / key
+    assert lost.stat().st_size > 0
+    lost.write_bytes(b"")  # its data lost, its marker kept
     res = cli_run("check", run)
     assert res.exit_code == 1 and "chunk 1: its marker holds no checksums" in res.output
-    assert "chunk 3: the chunk file of" in res.output
+    assert "chunk 3: the chunk file of det_S is not what was written" in res.output
     assert sweep(config, run, "--resume").exit_code == 0
     assert tree_digest(run / "sweep.zarr") == tree_digest(reference / "sweep.zarr")
     assert cli_run("check", run).exit_code == 0

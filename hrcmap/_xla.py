@@ -11,6 +11,10 @@ __all__ = ["cpu_compiler_options", "keep"]
 _CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
+def _probe(x):  # the smallest program to compile with the options (~20 ms)
+    return x + 1.0
+
+
 @functools.cache
 def cpu_compiler_options() -> dict | None:
     """``compiler_options`` for a kernel's :func:`jax.jit`: the classic CPU loop emitter
@@ -22,7 +26,7 @@ def cpu_compiler_options() -> dict | None:
     import numpy as np
 
     try:
-        jax.jit(lambda x: x + 1.0, compiler_options=_CPU_OPTIONS)(np.zeros(1))
+        jax.jit(_probe, compiler_options=_CPU_OPTIONS)(np.zeros(1))
     except Exception:  # noqa: BLE001 - an XLA without the option: its default emitters
         return None
     return _CPU_OPTIONS

@@ -201,3 +201,17 @@ def test_the_kernels_are_one_program_whatever_the_string_hashing(tmp_path):
     names = sorted(f.name.rsplit("-", 2)[0] for f in cache.iterdir()
                    if f.name.startswith(("jit__analyze_jit-", "jit__simulate_batch_impl-")))
     assert names == ["jit__analyze_jit", "jit__simulate_batch_impl"]
+
+
+def test_a_fresh_process_compiles_only_the_kernels(tmp_path):
+    """A sweep worker is a fresh process for JAX: each small program it compiles besides
+    the kernels is paid in its first chunk. ``jnp.asarray`` compiled one per process for
+    the chunk's arrays (~50 ms) and one for a scalar (~20 ms); ``jax.device_put`` copies
+    without a program. What is left: the kernels, and the probe of the simulator's
+    compile options (hrcmap._xla.cpu_compiler_options)."""
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": "", "JAX_LOG_COMPILES": "1"}
+    done = subprocess.run([sys.executable, "-c", _KERNELS], cwd=ROOT, check=True, env=env,
+                          capture_output=True, text=True)
+    compiled = {line.split("Compiling ", 1)[1].split(" ", 1)[0]
+                for line in done.stderr.splitlines() if "Compiling " in line}
+    assert compiled == {"jit(_analyze_jit)", "jit(_simulate_batch_impl)", "jit(_probe)"}

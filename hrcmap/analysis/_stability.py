@@ -545,7 +545,9 @@ def _padded(v: np.ndarray, lo: int, m: int, size: int) -> np.ndarray:
 
 
 #: Shared values as JAX scalars, by their bits: a sweep's chunks pass the same dozen
-#: fixed parameters to every kernel call, and converting one costs ~70 us.
+#: fixed parameters to every kernel call, and converting one costs ~70 us. Converted by
+#: ``jax.device_put``, a copy: ``jnp.asarray`` compiles a small program in each new
+#: process (~20 ms for a scalar, ~50 ms for an array: a sweep worker's first chunk).
 _SCALARS: dict = {}
 
 
@@ -555,7 +557,7 @@ def _scalar(v):
     if hit is None:
         if len(_SCALARS) > 4096:  # a bound for a long-lived process of many values
             _SCALARS.clear()
-        hit = _SCALARS[key] = jnp.asarray(v, dtype=jnp.float64)
+        hit = _SCALARS[key] = jax.device_put(np.float64(v))
     return hit
 
 
@@ -592,7 +594,7 @@ def analyze(p: CoupledParams, environment: str = "none",
     parts = []
     for lo in range(0, n, size):
         m = min(size, n - lo)
-        pc = CoupledParams(**{k: jnp.asarray(_padded(v, lo, m, size)) if k in varying
+        pc = CoupledParams(**{k: jax.device_put(_padded(v, lo, m, size)) if k in varying
                               else _scalar(v) for k, v in flat.items()})
         out = _analyze_jit(pc, environment, bool(abscissa), frozenset(varying), size)
         parts.append({k: np.asarray(v)[:m] for k, v in out.items()})

@@ -18,7 +18,8 @@ free worker; CPU seconds of the process and its workers), Zarr write throughput 
 and chunk size, and the kernels beside the figures the issue quotes (and diffrax, where
 installed); each beside the figures measured before (:data:`BEFORE13`).
 ``--only workers``: the same speed-up on sweeps large enough for the compute to
-outweigh each worker's start-up (8e6 analysis points; 65536 points x 5000 steps).
+outweigh each worker's start-up (3.2e7 analysis points; 65536 and 262144 points x 25000
+steps).
 """
 
 from __future__ import annotations
@@ -499,12 +500,16 @@ def bench_workers(quick: bool):
     kernels, ~0.3-0.6 s here, and reads them from the compilation cache), on top of the
     parent's start-up; on the scale section's sweeps (1e6-4e6 analysis points, 32768
     simulated points of 2 s) that cost is as large as the compute. Here: an analysis-only
-    map of 3.2e7 points and a simulated map of 65536 points x 25000 steps (about 10 and 7
-    s on one core of the 2-core machine; at 8e6 points and 5000 steps, the sizes before
-    the exact integrator got faster, the start-up was still a fifth of one worker's
-    time), each as one worker pinned to one CPU (what a second core is measured against)
-    and as `cores` workers, alternated, best of 2; the executor's own wall time
-    (manifest) and the whole process. ``--quick``: 2e6 points, 16384 points x 2000 steps.
+    map of 3.2e7 points and simulated maps of 65536 and 262144 points x 25000 steps
+    (about 6, 7 and 26 s on one core of the 2-core machine; at 8e6 points and 5000 steps,
+    the sizes before the exact integrator got faster, the start-up was still a fifth of
+    one worker's time), each as one worker pinned to one CPU (what a second core is
+    measured against) and as `cores` workers, alternated, best of 2; the executor's own
+    wall time (manifest) and the whole process. A simulated worker's start-up (the
+    analysis and simulator kernels traced, lowered and read from the cache: ~0.7 s) is
+    paid by each worker at once, so it bounds the speed-up of the 8-chunk map near 1.75x
+    on 2 cores; the 32-chunk map shows the steady state. ``--quick``: 2e6 points, 16384
+    points x 2000 steps.
     """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     one = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
@@ -512,10 +517,13 @@ def bench_workers(quick: bool):
            "machine_parallelism": [_machine_parallelism(cores)]}
     side = 1414 if quick else 5657
     a, b, dur = (128, 128, 2.0) if quick else (256, 256, 25.0)
+    sim = f"[simulate]\nduration = {dur}\ndt = 0.001\n"
     cases = {"analysis": (_GRID.format(a=side, b=side, sim=""), side * side, []),
-             "simulated": (_GRID.format(a=a, b=b, sim=f"[simulate]\nduration = {dur}\n"
-                                                     "dt = 0.001\n"), a * b,
+             "simulated": (_GRID.format(a=a, b=b, sim=sim), a * b,
                            ["--chunk-points", str(a * b // 8)])}
+    if not quick:  # the same chunks, four times as many
+        cases["simulated, 32 chunks"] = (_GRID.format(a=2 * a, b=2 * b, sim=sim), 4 * a * b,
+                                         ["--chunk-points", str(a * b // 8)])
     with tempfile.TemporaryDirectory() as tmp:
         for name, (toml, points, extra) in cases.items():
             _sweep(tmp, name, toml, *extra)  # compile into the benchmark's cache
@@ -537,7 +545,9 @@ def print_workers(r):
           "(%d CPU loops against one) %s"
           % (r["cores"], r["load_before"][0], r["load_after"][0], r["cores"],
              " and ".join("%.2f" % x for x in r["machine_parallelism"])))
-    for name in ("analysis", "simulated"):
+    for name in ("analysis", "simulated", "simulated, 32 chunks"):
+        if name not in r:
+            continue
         x = r[name]
         one, many = x["w1_core"], x["wN"]
         print("  %s, %.3g points: executor %.2f s on 1 worker on 1 core, %.2f s on %d workers: "

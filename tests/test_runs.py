@@ -180,6 +180,66 @@ def test_marker_cut_short_by_a_crash_is_recomputed(config, reference, tmp_path):
     assert cli_run("check", run).exit_code == 0
 
 
+def _marker(run: Path, cid: int) -> dict:
+    return json.loads((run / "chunks" / f"{cid}.done").read_text())
+
+
+def test_a_marker_holds_each_chunk_file_size_and_xxh3_128(reference):
+    """The checksum is of the file's bytes as stored (xxhash's reference implementation
+    of XXH3-128 on them), null where the chunk is all fill and has no file."""
+    import xxhash
+
+    files = 0
+    for cid in range(6):
+        doc = _marker(reference, cid)
+        assert doc["chunk"] == cid
+        for var, entry in doc["variables"].items():
+            path = chunk_file(reference, var, cid)
+            if entry is None:
+                assert not path.exists()
+                continue
+            data = path.read_bytes()
+            assert entry == {"size": len(data), "xxh3_128": xxhash.xxh3_128(data).hexdigest()}
+            files += 1
+    assert files >= 6 * 10
+
+
+def test_markers_of_older_runs_with_sha256_still_verify(config, reference, tmp_path):
+    """Runs marked before the switch to xxh3_128 hold sha256: check and --resume verify
+    them with it, keep what matches, and recompute a chunk whose file does not match."""
+    run = copy_run(reference, tmp_path / "run")
+    for cid in range(6):
+        doc = _marker(run, cid)
+        doc["variables"] = {
+            var: None if e is None else {
+                "size": e["size"],
+                "sha256": hashlib.sha256(chunk_file(run, var, cid).read_bytes()).hexdigest()}
+            for var, e in doc["variables"].items()}
+        (run / "chunks" / f"{cid}.done").write_text(json.dumps(doc, sort_keys=True))
+    res = cli_run("check", run)
+    assert res.exit_code == 0, res.output
+    target = chunk_file(run, "det_S", 4)
+    target.write_bytes(os.urandom(target.stat().st_size))  # same size, other bytes
+    res = cli_run("check", run)
+    assert res.exit_code == 1 and "chunk 4: the chunk file of det_S is not what" in res.output
+    res = sweep(config, run, "--resume")
+    assert res.exit_code == 0 and "1 chunk(s) failed verification" in res.output, res.output
+    assert tree_digest(run / "sweep.zarr") == tree_digest(reference / "sweep.zarr")
+    assert "sha256" in json.dumps(_marker(run, 0)) and "xxh3_128" in json.dumps(_marker(run, 4))
+    assert cli_run("check", run).exit_code == 0
+
+
+def test_a_checksum_hrcmap_does_not_know_is_not_trusted(config, reference, tmp_path):
+    run = copy_run(reference, tmp_path / "run")
+    doc = _marker(run, 2)
+    doc["variables"]["det_S"] = {"size": doc["variables"]["det_S"]["size"], "md5": "0" * 32}
+    (run / "chunks" / "2.done").write_text(json.dumps(doc))
+    res = cli_run("check", run)
+    assert res.exit_code == 1 and "chunk 2: the chunk file of det_S is not what" in res.output
+    assert sweep(config, run, "--resume").exit_code == 0
+    assert cli_run("check", run).exit_code == 0
+
+
 def test_truncated_manifest(config, reference, tmp_path):
     run = copy_run(reference, tmp_path / "run")
     text = (run / "manifest.json").read_text()

@@ -4,15 +4,18 @@ Layout of ``RUN_DIR``::
 
     manifest.json        config hash, kind, dims, shape, chunk shape, progress, versions
     sweep.zarr/          the dataset (:mod:`._zarr`), one Zarr chunk per chunk of work
-    chunks/<id>.done     the chunk's marker: size and sha256 of every variable's chunk file
+    chunks/<id>.done     the chunk's marker: size and checksum of every variable's chunk file
     .hrcmap.lock         an OS lock (``flock``) held by every command that writes the run;
                          on object storage an exclusive-create lock object (see below)
 
 Why each piece exists:
 
 - A marker is written only after its chunk's data, atomically, and records what was
-  written (per variable: the chunk file's size and sha256, or ``null`` where the chunk
-  holds only the fill value and Zarr stores no file). ``--resume`` and ``hrcmap check``
+  written (per variable: the chunk file's size and its xxh3_128 checksum, :data:`DIGEST`,
+  or ``null`` where the chunk holds only the fill value and Zarr stores no file; markers of
+  hrcmap before 2026-12-23 hold sha256 instead, and are verified with it). A checksum
+  detects a chunk file damaged or replaced by accident, not by someone who can also
+  rewrite its marker. ``--resume`` and ``hrcmap check``
   re-hash every chunk file, so a chunk file deleted, truncated or overwritten behind its
   marker is recomputed (resume) or reported (check), never read as a result.
 - One writer at a time: ``sweep``, ``certify RUN_DIR`` and ``report`` hold an exclusive
@@ -54,6 +57,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import xxhash
 
 from .._errors import InputError, RunError
 from ._location import Location, location
@@ -326,41 +330,61 @@ def _chunk_file(run_dir, name: str, coords: tuple[int, ...]) -> Location:
     return location(run_dir) / STORE / name / "c" / "/".join(map(str, coords))
 
 
-def _digest_of(data: bytes) -> dict:
-    return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+#: The checksum of the chunk files in new markers. xxh3_128 hashes ~16 GB/s on one core
+#: of the 2-core machine against 1.5 for sha256, which was ~10 % of a 2**19-point analysis
+#: chunk's CPU time (and most of ``check``'s and ``--resume``'s, which re-hash every chunk).
+DIGEST = "xxh3_128"
+#: The checksums a marker may hold (sha256: markers written before 2026-12-23).
+_HASHES = {"xxh3_128": xxhash.xxh3_128_hexdigest,
+           "sha256": lambda data: hashlib.sha256(data).hexdigest()}
 
 
-def _digest(path: Location) -> dict | None:
+def _digest_of(data: bytes, algo: str = DIGEST) -> dict:
+    return {"size": len(data), algo: _HASHES[algo](data)}
+
+
+def _algo(entry) -> str:
+    """The checksum a marker's entry holds (:data:`DIGEST` for an all-fill chunk's None, or
+    an entry of no checksum hrcmap knows, which then fails verification)."""
+    if isinstance(entry, dict):
+        return next((k for k in entry if k in _HASHES), DIGEST)
+    return DIGEST
+
+
+def _digest(path: Location, algo: str = DIGEST) -> dict | None:
     try:
         data = path.read_bytes()
     except (FileNotFoundError, IsADirectoryError):
         return None
-    return _digest_of(data)
+    return _digest_of(data, algo)
 
 
-def _digests(files: list[Location]) -> list[dict | None]:
-    """:func:`_digest` of each file; on object storage the reads are concurrent."""
+def _digests(files: list[Location], algos: list[str] | None = None) -> list[dict | None]:
+    """:func:`_digest` of each file (with its checksum of `algos`, default :data:`DIGEST`);
+    on object storage the reads are concurrent."""
+    algos = algos or [DIGEST] * len(files)
     if not files or files[0].is_local:
-        return [_digest(f) for f in files]
+        return [_digest(f, a) for f, a in zip(files, algos, strict=True)]
     fs = files[0].fs
     # s3fs asks for each object's size first unless told to read it in one request.
     opts = {"max_concurrency": 1} if files[0].protocol in ("s3", "s3a") else {}
     got = files[0]._remote(fs.cat, [f.root for f in files], on_error="return", **opts)
     out = []
-    for f in files:
+    for f, algo in zip(files, algos, strict=True):
         data = got.get(f.root) if isinstance(got, dict) else None
         if data is None or isinstance(data, FileNotFoundError):
             out.append(None)
         elif isinstance(data, BaseException):
             raise data
         else:
-            out.append(_digest_of(data))
+            out.append(_digest_of(data, algo))
     return out
 
 
 def chunk_record(run_dir, names, chunk_id: int, grid: tuple[int, ...],
                  written: dict[str, bytes | None] | None = None) -> dict:
-    """Size and sha256 of each variable's file for one chunk (``None``: no file, all fill).
+    """Size and checksum (:data:`DIGEST`) of each variable's file for one chunk (``None``: no
+    file, all fill).
 
     `written`: the bytes just written as some of these files (``write_chunk``'s answer),
     checksummed as they are rather than read back; the other files are read.
@@ -417,7 +441,8 @@ def verify_chunks(run_dir, names, n_chunks: int, grid: tuple[int, ...],
     - `ids`: the chunk ids to verify (default: every marked chunk).
 
     **Returns:** one entry per chunk that fails: a marker without checksums (written by an
-    older hrcmap), a variable missing from it, or a chunk file whose size or sha256 differs.
+    older hrcmap), a variable missing from it, or a chunk file whose size or checksum
+    differs (each checked with the checksum its marker holds: sha256 in older runs).
     """
     bad: dict[int, str] = {}
     names = list(names)
@@ -430,7 +455,8 @@ def verify_chunks(run_dir, names, n_chunks: int, grid: tuple[int, ...],
         coords = _chunk_coords(cid, grid)
         # The first problem in `names` order: a mismatch, or a variable the marker lacks.
         listed = list(itertools.takewhile(record.__contains__, names))
-        digests = _digests([_chunk_file(run_dir, n, coords) for n in listed])
+        digests = _digests([_chunk_file(run_dir, n, coords) for n in listed],
+                           [_algo(record[n]) for n in listed])
         for name, got in zip(listed, digests, strict=True):
             if got != record[name]:
                 what = ("is missing" if got is None else "is not what was written"

@@ -504,7 +504,7 @@ def bench_workers(quick: bool):
     (about 6, 7 and 26 s on one core of the 2-core machine; at 8e6 points and 5000 steps,
     the sizes before the exact integrator got faster, the start-up was still a fifth of
     one worker's time), each as one worker pinned to one CPU (what a second core is
-    measured against) and as `cores` workers, alternated, best of 2; the executor's own
+    measured against) and as `cores` workers, alternated, best of 3; the executor's own
     wall time (manifest) and the whole process. A simulated worker's start-up (the
     analysis and simulator kernels traced, lowered and read from the cache: ~0.7 s) is
     paid by each worker at once, so it bounds the speed-up of the 8-chunk map near 1.75x
@@ -528,13 +528,14 @@ def bench_workers(quick: bool):
         for name, (toml, points, extra) in cases.items():
             _sweep(tmp, name, toml, *extra)  # compile into the benchmark's cache
             runs = {"w1_core": [], "wN": []}
-            for _ in range(2):
+            for _ in range(3):  # best of 3: this shared host varies by 20 % from run to run
                 runs["w1_core"].append(_sweep(tmp, name, toml, "--workers", 1, *extra,
                                               cpu=one))
                 runs["wN"].append(_sweep(tmp, name, toml, "--workers", cores, *extra))
             res[name] = {"points": points,
                          **{k: {"whole_s": min(r[0] for r in rs),
-                                "inner_s": min(r[1] for r in rs)} for k, rs in runs.items()}}
+                                "inner_s": min(r[1] for r in rs),
+                                "inner_runs": [r[1] for r in rs]} for k, rs in runs.items()}}
     res["machine_parallelism"].append(_machine_parallelism(cores))
     res["load_after"] = os.getloadavg()
     return res
@@ -555,6 +556,10 @@ def print_workers(r):
               % (name, x["points"], one["inner_s"], many["inner_s"], r["cores"],
                  one["inner_s"] / many["inner_s"], one["whole_s"], many["whole_s"],
                  one["whole_s"] / many["whole_s"]))
+        if "inner_runs" in one:
+            print("    every run, executor: %s s on 1 worker; %s s on %d workers"
+                  % (", ".join("%.2f" % t for t in one["inner_runs"]),
+                     ", ".join("%.2f" % t for t in many["inner_runs"]), r["cores"]))
 
 def print_scale(r):
     q = ISSUE13

@@ -551,9 +551,11 @@ def print_workers(r):
             continue
         x = r[name]
         one, many = x["w1_core"], x["wN"]
-        print("  %s, %.3g points: executor %.2f s on 1 worker on 1 core, %.2f s on %d workers: "
-              "speed-up %.2fx (target 1.8x); whole process %.2f s vs %.2f s (%.2fx)"
+        print("  %s, %.3g points: executor %.2f s on 1 worker on 1 core, %.2f s on %d workers "
+              "(%.3g points/s): speed-up %.2fx (target 1.8x); whole process %.2f s vs %.2f s "
+              "(%.2fx)"
               % (name, x["points"], one["inner_s"], many["inner_s"], r["cores"],
+                 x["points"] / many["inner_s"],
                  one["inner_s"] / many["inner_s"], one["whole_s"], many["whole_s"],
                  one["whole_s"] / many["whole_s"]))
         if "inner_runs" in one:

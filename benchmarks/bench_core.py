@@ -559,9 +559,14 @@ def print_workers(r):
                  one["inner_s"] / many["inner_s"], one["whole_s"], many["whole_s"],
                  one["whole_s"] / many["whole_s"]))
         if "inner_runs" in one:
-            print("    every run, executor: %s s on 1 worker; %s s on %d workers"
+            # Each 1-worker run and the parallel run after it share the host's state (it
+            # drifts over minutes here): their ratio is the least noisy speed-up figure.
+            pairs = [a / b for a, b in zip(one["inner_runs"], many["inner_runs"], strict=True)]
+            print("    every run, executor: %s s on 1 worker; %s s on %d workers; speed-up of "
+                  "each alternated pair %s (median %.2fx)"
                   % (", ".join("%.2f" % t for t in one["inner_runs"]),
-                     ", ".join("%.2f" % t for t in many["inner_runs"]), r["cores"]))
+                     ", ".join("%.2f" % t for t in many["inner_runs"]), r["cores"],
+                     ", ".join("%.2fx" % q for q in pairs), float(np.median(pairs))))
 
 def print_scale(r):
     q = ISSUE13

@@ -528,11 +528,13 @@ def bench_workers(quick: bool):
         for name, (toml, points, extra) in cases.items():
             _sweep(tmp, name, toml, *extra)  # compile into the benchmark's cache
             runs = {"w1_core": [], "wN": []}
+            host = []  # the machine's own parallelism just before each pair
             for _ in range(3):  # best of 3: this shared host varies by 20 % from run to run
+                host.append(_machine_parallelism(cores))
                 runs["w1_core"].append(_sweep(tmp, name, toml, "--workers", 1, *extra,
                                               cpu=one))
                 runs["wN"].append(_sweep(tmp, name, toml, "--workers", cores, *extra))
-            res[name] = {"points": points,
+            res[name] = {"points": points, "host_parallelism": host,
                          **{k: {"whole_s": min(r[0] for r in rs),
                                 "inner_s": min(r[1] for r in rs),
                                 "inner_runs": [r[1] for r in rs]} for k, rs in runs.items()}}
@@ -563,10 +565,12 @@ def print_workers(r):
             # drifts over minutes here): their ratio is the least noisy speed-up figure.
             pairs = [a / b for a, b in zip(one["inner_runs"], many["inner_runs"], strict=True)]
             print("    every run, executor: %s s on 1 worker; %s s on %d workers; speed-up of "
-                  "each alternated pair %s (median %.2fx)"
+                  "each alternated pair %s (median %.2fx); the machine's own %d loops just "
+                  "before each pair: %s"
                   % (", ".join("%.2f" % t for t in one["inner_runs"]),
                      ", ".join("%.2f" % t for t in many["inner_runs"]), r["cores"],
-                     ", ".join("%.2fx" % q for q in pairs), float(np.median(pairs))))
+                     ", ".join("%.2fx" % q for q in pairs), float(np.median(pairs)),
+                     r["cores"], ", ".join("%.2fx" % h for h in x.get("host_parallelism", []))))
 
 def print_scale(r):
     q = ISSUE13

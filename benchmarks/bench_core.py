@@ -409,6 +409,25 @@ def _zarr_writes(n=1 << 20):
     return rows
 
 
+def _checksums(size=16 << 20, reps=5):
+    """GB/s on one core of the markers' checksum (hrcmap.sweeps._runs.DIGEST, xxh3_128)
+    and of sha256 (the markers' checksum before, still read from older runs)."""
+    import hashlib
+
+    import xxhash
+
+    data = np.random.default_rng(6).bytes(size)
+    out = {}
+    for name, fn in (("xxh3_128", xxhash.xxh3_128_hexdigest),
+                     ("sha256", lambda b: hashlib.sha256(b).hexdigest())):
+        fn(data)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn(data)
+        out[name] = reps * size / (time.perf_counter() - t0) / 1e9
+    return out
+
+
 def _diffrax(n=4096, steps=1000, dt=1e-3):
     """Point-steps/s of diffrax's vmapped Tsit5 at constant step (None if not installed)."""
     try:
@@ -485,6 +504,7 @@ def bench_scale(quick: bool, kernels: dict | None):
             f"sim_{cores}": _cores_used(stoml, cores, a * b // 8)}
     res["eigvals_s"] = _eigvals_grid(side, side)
     res["zarr_writes"] = _zarr_writes(1 << (18 if quick else 20))
+    res["checksums_gb_per_s"] = _checksums()
     res["diffrax_point_steps_per_s"] = _diffrax()
     res["kernels"] = kernels
     res["machine_parallelism"].append(_machine_parallelism(cores))
@@ -617,6 +637,9 @@ def print_scale(r):
     for label, z in r["zarr_writes"].items():
         print("  zarr writes, %s: %.3g points/s, %.1f bytes/point"
               % (label, z["points_per_s"], z["bytes_per_point"]))
+    c = r["checksums_gb_per_s"]
+    print("  chunk markers' checksum, one core: xxh3_128 %.1f GB/s, sha256 (before) %.1f GB/s "
+          "(%.0fx)" % (c["xxh3_128"], c["sha256"], c["xxh3_128"] / c["sha256"]))
     if r["kernels"]:
         print_kernels(r["kernels"], r["diffrax_point_steps_per_s"])
 

@@ -172,7 +172,7 @@ def _kernel_time(p, n):
         pc = CoupledParams(**{k: jnp.asarray(v if k in varying else v.reshape(-1)[0])
                               for k, v in leaves.items()})
         return best_of(lambda: jax.block_until_ready(
-            _analyze_jit(pc, "none", False, varying, n)))
+            _analyze_jit(pc, environment="none", abscissa=False, batched=varying, size=n)))
 
 
 _MEM_SCRIPT = """

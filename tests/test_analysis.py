@@ -376,8 +376,8 @@ def test_batches_of_many_sizes_share_a_few_kernels(monkeypatch):
     from hrcmap.analysis import _stability
 
     sizes, real = [], _stability._analyze_jit
-    monkeypatch.setattr(_stability, "_analyze_jit", lambda p, env, ab, batched, size: (
-        sizes.append(size), real(p, env, ab, batched, size))[1])
+    monkeypatch.setattr(_stability, "_analyze_jit", lambda p, **static: (
+        sizes.append(static["size"]), real(p, **static))[1])
     tile = _stability._TILE
     vals = random_points(tile + 2, seed=13)
     whole = analyze(CoupledParams.create(**vals))

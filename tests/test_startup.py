@@ -191,16 +191,21 @@ def test_the_kernels_are_one_program_whatever_the_string_hashing(tmp_path):
     """The compilation cache is keyed by the lowered program: a kernel whose ops follow a
     set's order (string hashing, random per process unless PYTHONHASHSEED is set) was a
     different program in about half the processes, so a user's next run compiled it
-    again (~1.2 s) instead of reading it back."""
-    cache = tmp_path / "cache"
+    again (~1.2 s) instead of reading it back. The same of the stored kernels' keys
+    (hrcmap._aot), whose static arguments hold sets: one file per kernel."""
+    cache, aot = tmp_path / "cache", tmp_path / "aot"
     env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(cache),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", "HRCMAP_AOT": "0"}
     for seed in range(4):
         subprocess.run([sys.executable, "-c", _KERNELS], cwd=ROOT, check=True,
                        env={**env, "PYTHONHASHSEED": str(seed)}, capture_output=True)
+        subprocess.run([sys.executable, "-c", _KERNELS], cwd=ROOT, check=True,
+                       env={**env, "PYTHONHASHSEED": str(seed), "HRCMAP_AOT": "1",
+                            "JAX_COMPILATION_CACHE_DIR": str(aot)}, capture_output=True)
     names = sorted(f.name.rsplit("-", 2)[0] for f in cache.iterdir()
                    if f.name.startswith(("jit__analyze_jit-", "jit__simulate_batch_impl-")))
     assert names == ["jit__analyze_jit", "jit__simulate_batch_impl"]
+    assert len(list((aot / "hrcmap-aot").glob("*.bin"))) == 2
 
 
 def test_a_fresh_process_compiles_only_the_kernels(tmp_path):

@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel_call
 from .._x64 import float64
 from ..sim._coupled import check_environment, coupling_force, mode_of, stiffness_damping
 from ..sim._params import CoupledParams
@@ -480,8 +481,8 @@ def _stage_root(p, environment, m):
     return jax.lax.complex(root.real, kind.astype(root.real.dtype))
 
 
-@functools.partial(jax.jit, static_argnums=(1, 2, 3, 4))
-def _analyze_jit(p, environment, abscissa, batched, size):
+@functools.partial(jax.jit, static_argnames=("environment", "abscissa", "batched", "size"))
+def _analyze_jit(p, *, environment, abscissa, batched, size):
     # Parameters that are the same for every point stay scalars: no broadcast copies to
     # read, which dominated the cost of the cheap variables. analyze_point is elementwise,
     # so it runs on the batch's arrays as they are: under vmap (the same operations)
@@ -518,6 +519,11 @@ def _analyze_jit(p, environment, abscissa, batched, size):
     m = stage(_stage_resolvent)
     both = stage(_stage_root, m).reshape(tiles * _TILE)[:size]
     return out | {"spectral_abscissa": both.real, "instability": both.imag.astype(jnp.int8)}
+
+
+def _analyze(p, **static):
+    """The analysis kernel, from the stored executable where there is one (hrcmap._aot)."""
+    return kernel_call(lambda: _analyze_jit, "analyze", p, **static)
 
 
 def _kernel_size(m: int) -> int:
@@ -596,7 +602,8 @@ def analyze(p: CoupledParams, environment: str = "none",
         m = min(size, n - lo)
         pc = CoupledParams(**{k: jax.device_put(_padded(v, lo, m, size)) if k in varying
                               else _scalar(v) for k, v in flat.items()})
-        out = _analyze_jit(pc, environment, bool(abscissa), frozenset(varying), size)
+        out = _analyze(pc, environment=environment, abscissa=bool(abscissa),
+                       batched=frozenset(varying), size=size)
         parts.append({k: np.asarray(v)[:m] for k, v in out.items()})
     if len(parts) == 1:
         return {k: v.reshape(shape) for k, v in parts[0].items()}

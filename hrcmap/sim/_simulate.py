@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel_call
 from .._errors import InputError
 from .._x64 import float64
 from .._xla import cpu_compiler_options, keep
@@ -531,7 +532,9 @@ def _batch_kernel():
 
 
 def _simulate_batch(p, rules, X0, **static):
-    return _batch_kernel()(p, rules, X0, **static)
+    # From the stored executable where there is one (hrcmap._aot): no tracing, lowering
+    # or compile-options probe in a new process.
+    return kernel_call(_batch_kernel, "simulate", p, rules, X0, **static)
 
 
 def _default_decimate(n_steps: int, target: int = 200) -> int:

@@ -1,0 +1,250 @@
+"""Compiled kernels kept across processes, so that a new process neither traces nor lowers.
+
+JAX's persistent compilation cache is keyed by the lowered program, so every new process
+(every sweep worker) still traces and lowers a kernel before it can look it up: measured on
+the 2-core machine, ~0.3 s for the analysis kernel and ~0.35 s for the simulator's in each
+worker, before its first chunk computes. This module keeps each kernel's compiled
+executable (:mod:`jax.experimental.serialize_executable`) under a key of everything that
+determines the program without building it: hrcmap's source, JAX's versions and
+configuration, the CPU, ``XLA_FLAGS``, the kernel's static arguments and its arguments'
+shapes and dtypes. A process that finds its key loads the executable (~0.1 s) and runs it.
+
+It is used where JAX's persistent cache is (the command line keeps one; an API caller may
+set ``jax_compilation_cache_dir``), in the folder ``hrcmap-aot`` inside it, and trusted
+as that cache is: both hold machine code that the process runs, so the folder must be
+the user's own. ``HRCMAP_AOT=0`` turns it off (every process traces and lowers again, as
+JAX alone does). Anything unexpected (a static argument without a stable key, a file that
+does not load or run, a JAX without the API) falls back to the kernel's ``jax.jit``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import pickle
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["kernel_call"]
+
+#: The folder inside JAX's compilation cache.
+FOLDER = "hrcmap-aot"
+#: Files kept in it; older ones are removed when a new one is written (each ~0.3-0.5 MB;
+#: every change of hrcmap's source or of JAX makes new keys).
+KEEP = 64
+_MAGIC = b"hrcmap-aot 1\n"
+#: A debug option at its default value: it changes JAX's cache key, not the code, so the
+#: kernel is compiled afresh instead of read from JAX's cache (an executable that JAX read
+#: from its cache serializes without its functions: "Function ... not found" when run).
+_FRESH = {"xla_dump_hlo_as_text": False}
+
+_LOADED: dict[bytes, object] = {}
+_LOCK = threading.Lock()
+_JIT = object()  # in _LOADED: this key's executable could not be stored; use the jit
+
+
+class _UnkeyableError(Exception):
+    pass
+
+
+def _canon(v):
+    """A static argument as a value whose repr is the same in every process, or raise."""
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return (type(v).__name__, v)
+    if isinstance(v, (tuple, list)):
+        return (type(v).__name__, tuple(_canon(x) for x in v))
+    if isinstance(v, (frozenset, set)):  # its order follows the process's string hashing
+        return (type(v).__name__, tuple(sorted((_canon(x) for x in v), key=repr)))
+    if isinstance(v, dict):
+        return ("dict", tuple(sorted((k, _canon(x)) for k, x in v.items())))
+    raise _UnkeyableError(type(v).__name__)
+
+
+def _source_digest(root: Path) -> bytes:
+    """Every module's path and bytes under `root`."""
+    import xxhash
+
+    h = xxhash.xxh3_128()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode() + b"\0")
+        h.update(f.read_bytes() + b"\0")
+    return h.digest()
+
+
+@functools.cache
+def _environment() -> bytes:
+    """What every key shares: hrcmap's source, the versions, the backend, the CPU (~4 ms,
+    once per process)."""
+    import jax
+    import jaxlib
+
+    client = jax.devices()[0].client
+    return _source_digest(Path(__file__).resolve().parent) + repr((
+        jax.__version__, jaxlib.__version__, np.__version__, sys.version, client.platform,
+        client.platform_version, os.environ.get("XLA_FLAGS", ""), _cpu())).encode()
+
+
+def _cpu() -> str:
+    # XLA compiles for the host CPU's features; a cache folder shared by several machines
+    # (a home directory on NFS) must not hand one's code to another.
+    try:
+        with open("/proc/cpuinfo") as f:
+            lines = [ln for ln in f if ln.startswith(("model name", "flags", "Features"))]
+        return "".join(sorted(set(lines)))
+    except OSError:
+        import platform
+        return platform.machine() + " " + platform.processor()
+
+
+def _aval(a):
+    """What jit's cache sees of an argument: shape, dtype, weak type."""
+    aval = getattr(a, "aval", None)  # a jax.Array
+    if aval is not None:
+        return (aval.shape, aval.dtype.str, aval.weak_type)  # .str: .name costs ~7 us
+    if isinstance(a, (np.ndarray, np.generic)):
+        return (a.shape, a.dtype.str, False)
+    if type(a) in (bool, int, float, complex):  # Python numbers are weakly typed
+        return ((), type(a).__name__, True)
+    raise _UnkeyableError(type(a).__name__)
+
+
+_CONFIG: list = [None, ""]
+
+
+def _config() -> str:
+    """JAX's configuration as this thread sees it (context managers such as
+    ``jax.enable_x64`` included), as text, rebuilt only when a value changed (~50 us for
+    its 130-odd flags)."""
+    import jax
+
+    now = tuple(jax.config.values.items())
+    if now != _CONFIG[0]:
+        _CONFIG[:] = [now, repr(sorted((k, repr(v)) for k, v in now))]
+    return _CONFIG[1]
+
+
+def _key(name: str, args: tuple, static: dict) -> bytes:
+    import jax
+    import xxhash
+
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    avals = [_aval(a) for a in leaves]
+    h = xxhash.xxh3_128(_environment())
+    h.update(repr((name, _canon(static), str(tree), avals)).encode())
+    h.update(_config().encode())
+    return h.digest()
+
+
+def _folder() -> Path | None:
+    import jax
+
+    if os.environ.get("HRCMAP_AOT", "1") == "0":
+        return None
+    base = jax.config.jax_compilation_cache_dir
+    return Path(base) / FOLDER if base else None
+
+
+def _load(path: Path):
+    from jax.experimental.serialize_executable import deserialize_and_load
+
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    if not data.startswith(_MAGIC):
+        return None
+    try:
+        payload, in_tree, out_tree = pickle.loads(data[len(_MAGIC):])
+        return deserialize_and_load(payload, in_tree, out_tree)
+    except Exception:  # noqa: BLE001 - a file of another JAX, cut short: compile again
+        return None
+
+
+def _compile(jitted, path: Path, args: tuple, static: dict):
+    """The kernel compiled afresh, stored, and loaded back from what was stored (so that
+    the code that runs is the code the next process will load), with its outputs for
+    `args`; or None where any step fails."""
+    import jax
+    from jax.experimental.serialize_executable import deserialize_and_load, serialize
+
+    from ._io import write_bytes_atomic
+
+    try:
+        compiled = _compile_uncached(jitted.lower(*args, **static))
+        blob = _MAGIC + pickle.dumps(serialize(compiled))
+        loaded = deserialize_and_load(*pickle.loads(blob[len(_MAGIC):]))
+        out = loaded(*args)
+        jax.block_until_ready(out)  # a broken executable fails when it runs
+    except Exception:  # noqa: BLE001 - the kernel's jit instead
+        return None, None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(path, blob, sync=False)
+        _prune(path.parent)
+    except OSError:  # a read-only cache: this process still runs the loaded kernel
+        pass
+    return loaded, out
+
+
+def _compile_uncached(lowered):
+    """`lowered` compiled with the debug option that JAX's cache has no entry for, and
+    not written to that cache: its entry, read by a later process, would serialize
+    broken, so a kernel whose file is gone (pruned) would never be stored again."""
+    import jax
+
+    floor = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", float("inf"))
+    try:
+        return lowered.compile(compiler_options=_FRESH)
+    finally:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", floor)
+
+
+def _prune(folder: Path) -> None:
+    files = sorted(folder.glob("*.bin"), key=lambda f: f.stat().st_mtime)
+    for f in files[:-KEEP]:
+        f.unlink(missing_ok=True)
+
+
+def kernel_call(jitted, name: str, *args, **static):
+    """``jitted(*args, **static)``, from the stored executable where there is one.
+
+    **Arguments:**
+
+    - `jitted`: a zero-argument callable returning the kernel's :func:`jax.jit` (called
+      only where the stored executable cannot serve: building it may compile).
+    - `name`: the kernel's name, part of its key.
+    - `args`: the kernel's array arguments (pytrees of :class:`jax.Array`).
+    - `static`: the kernel's static arguments (``static_argnames``): None, bool, int,
+      float, str and tuples or frozensets of them.
+
+    **Returns:** the kernel's outputs, the same values as ``jitted()(*args, **static)``.
+    """
+    folder = _folder()
+    if folder is None:
+        return jitted()(*args, **static)
+    try:
+        key = _key(name, args, static)
+    except _UnkeyableError:
+        return jitted()(*args, **static)
+    hit = _LOADED.get(key)
+    if hit is None:
+        with _LOCK:  # threads of one process: one of them compiles or loads
+            hit = _LOADED.get(key)
+            if hit is None:
+                path = folder / (key.hex() + ".bin")
+                hit = _load(path)
+                if hit is None:
+                    hit, out = _compile(jitted(), path, args, static)
+                    _LOADED[key] = _JIT if hit is None else hit
+                    if hit is not None:
+                        return out
+                    hit = _JIT
+                else:
+                    _LOADED[key] = hit
+    if hit is _JIT:
+        return jitted()(*args, **static)
+    return hit(*args)

@@ -261,16 +261,18 @@ def _hrcmap(*args, env=None, cpu=None, with_cpu=False):
     return (wall, used) if with_cpu else wall
 
 
-def _sweep(tmp, name, toml, *extra, cpu=None):
+def _sweep(tmp, name, toml, *extra, cpu=None, env=None):
     """(whole-process wall, the executor's own wall from the manifest, CPU seconds of the
-    process and its workers) of one sweep; `cpu`: pinned to that one CPU."""
+    process and its workers) of one sweep; `cpu`: pinned to that one CPU; `env`: more
+    environment variables."""
     cfg = os.path.join(tmp, name + ".toml")
     with open(cfg, "w") as fh:
         fh.write(toml)
     out = os.path.join(tmp, name + "-run")
     # A cache of the benchmark's own: the first call pays the compilation, later ones
     # read it back as a user's second run does.
-    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache")}
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": os.path.join(tmp, "jax-cache"),
+           **(env or {})}
     wall, used = _hrcmap("sweep", cfg, "--out", out, "--quiet", *extra, env=env, cpu=cpu,
                          with_cpu=True)
     with open(os.path.join(out, "manifest.json")) as fh:
@@ -497,6 +499,8 @@ def bench_scale(quick: bool, kernels: dict | None):
         for key, rs in runs.items():
             best = min(rs, key=lambda r: r[1])
             res[f"sim_{key}"] = {"whole_s": best[0], "inner_s": best[1], "cpu_s": best[2]}
+        res["stored_kernels"] = _stored_kernels(tmp, {
+            "analysis": ("an", toml, ()), "simulated": ("sim", stoml, ("--chunk-points", ck))})
         small = _GRID.format(a=side // 2, b=side // 2, sim="")
         res["cores_used"] = {
             "analysis_1": _cores_used(small, 1), f"analysis_{cores}": _cores_used(small, cores),
@@ -511,6 +515,22 @@ def bench_scale(quick: bool, kernels: dict | None):
     res["load_after"] = os.getloadavg()
     return res
 
+
+
+def _stored_kernels(tmp, cases):
+    """Whole-process sweeps with the stored kernels (hrcmap._aot) and without
+    (``HRCMAP_AOT=0``: each worker traces and lowers the kernels and reads them from JAX's
+    cache), alternated, 3 pairs each: {case: (best on, best off, every pair's off - on)}."""
+    out = {}
+    off = {"HRCMAP_AOT": "0"}
+    for label, (name, toml, extra) in cases.items():
+        _sweep(tmp, name, toml, *extra, env=off)  # JAX's cache for the jit path
+        on_s, off_s = [], []
+        for _ in range(3):
+            on_s.append(_sweep(tmp, name, toml, *extra)[0])
+            off_s.append(_sweep(tmp, name, toml, *extra, env=off)[0])
+        out[label] = (min(on_s), min(off_s), [b - a for a, b in zip(on_s, off_s, strict=True)])
+    return out
 
 
 def bench_workers(quick: bool):
@@ -630,6 +650,10 @@ def print_scale(r):
               "busy (before: %.2f with %d workers)"
               % (label, x["whole_s"], x["cpu_s"], x["cpu_s"] / x["whole_s"], b["cores_busy"],
                  r["cores"]))
+    for label, (on, off, gains) in r.get("stored_kernels", {}).items():
+        print("  stored kernels, %s sweep on %d workers, whole process: %.2f s, %.2f s with "
+              "HRCMAP_AOT=0 (best of 3 alternated; each pair's difference %s s)"
+              % (label, r["cores"], on, off, ", ".join("%.2f" % g for g in gains)))
     for label, (wall, cpu) in r["cores_used"].items():
         print("  in process (threads: JAX runs here), %s workers: %.2f s, %.2f CPU s: %.2f "
               "cores kept busy"

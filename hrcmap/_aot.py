@@ -60,6 +60,9 @@ def _canon(v):
         return (type(v).__name__, tuple(sorted((_canon(x) for x in v), key=repr)))
     if isinstance(v, dict):
         return ("dict", tuple(sorted((k, _canon(x)) for k, x in v.items())))
+    key = getattr(type(v), "_aot_key", None)  # an object that says what its program is
+    if key is not None:
+        return (type(v).__module__ + "." + type(v).__qualname__, _canon(key(v)))
     raise _UnkeyableError(type(v).__name__)
 
 
@@ -111,6 +114,26 @@ def _aval(a):
     raise _UnkeyableError(type(a).__name__)
 
 
+def _device(leaves):
+    """The device the kernel runs on: that of its committed arguments (a chunk sent to
+    one of several CPU devices), else the default one. An executable is loaded for the
+    device it was compiled for."""
+    import jax
+
+    for a in leaves:
+        if getattr(a, "committed", False):
+            devices = a.devices()
+            if len(devices) != 1:  # sharded: not what these kernels are given
+                raise _UnkeyableError("sharded argument")
+            return next(iter(devices))
+    default = jax.config.jax_default_device
+    if default is None:
+        return jax.local_devices()[0]
+    if isinstance(default, str):
+        return jax.local_devices(backend=default)[0]
+    return default
+
+
 _CONFIG: list = [None, ""]
 
 
@@ -126,14 +149,16 @@ def _config() -> str:
     return _CONFIG[1]
 
 
-def _key(name: str, args: tuple, static: dict) -> bytes:
+def _key(name: str, args: tuple, static: dict, device=None) -> bytes:
     import jax
     import xxhash
 
     leaves, tree = jax.tree_util.tree_flatten(args)
     avals = [_aval(a) for a in leaves]
     h = xxhash.xxh3_128(_environment())
-    h.update(repr((name, _canon(static), str(tree), avals)).encode())
+    device = _device(leaves) if device is None else device
+    h.update(repr((name, _canon(static), str(tree), avals, device.platform,
+                   device.id)).encode())
     h.update(_config().encode())
     return h.digest()
 
@@ -147,7 +172,7 @@ def _folder() -> Path | None:
     return Path(base) / FOLDER if base else None
 
 
-def _load(path: Path):
+def _load(path: Path, device):
     from jax.experimental.serialize_executable import deserialize_and_load
 
     try:
@@ -158,12 +183,12 @@ def _load(path: Path):
         return None
     try:
         payload, in_tree, out_tree = pickle.loads(data[len(_MAGIC):])
-        return deserialize_and_load(payload, in_tree, out_tree)
+        return deserialize_and_load(payload, in_tree, out_tree, execution_devices=[device])
     except Exception:  # noqa: BLE001 - a file of another JAX, cut short: compile again
         return None
 
 
-def _compile(jitted, path: Path, args: tuple, static: dict):
+def _compile(jitted, path: Path, device, args: tuple, static: dict):
     """The kernel compiled afresh, stored, and loaded back from what was stored (so that
     the code that runs is the code the next process will load), with its outputs for
     `args`; or None where any step fails."""
@@ -175,7 +200,8 @@ def _compile(jitted, path: Path, args: tuple, static: dict):
     try:
         compiled = _compile_uncached(jitted.lower(*args, **static))
         blob = _MAGIC + pickle.dumps(serialize(compiled))
-        loaded = deserialize_and_load(*pickle.loads(blob[len(_MAGIC):]))
+        loaded = deserialize_and_load(*pickle.loads(blob[len(_MAGIC):]),
+                                      execution_devices=[device])
         out = loaded(*args)
         jax.block_until_ready(out)  # a broken executable fails when it runs
     except Exception:  # noqa: BLE001 - the kernel's jit instead
@@ -219,15 +245,19 @@ def kernel_call(jitted, name: str, *args, **static):
     - `name`: the kernel's name, part of its key.
     - `args`: the kernel's array arguments (pytrees of :class:`jax.Array`).
     - `static`: the kernel's static arguments (``static_argnames``): None, bool, int,
-      float, str and tuples or frozensets of them.
+      float, str, tuples, frozensets and dicts of them, and objects whose class has an
+      ``_aot_key(self)`` method returning such values that determine the program.
 
     **Returns:** the kernel's outputs, the same values as ``jitted()(*args, **static)``.
     """
     folder = _folder()
     if folder is None:
         return jitted()(*args, **static)
+    import jax
+
     try:
-        key = _key(name, args, static)
+        device = _device(jax.tree_util.tree_leaves(args))
+        key = _key(name, args, static, device)
     except _UnkeyableError:
         return jitted()(*args, **static)
     hit = _LOADED.get(key)
@@ -236,9 +266,9 @@ def kernel_call(jitted, name: str, *args, **static):
             hit = _LOADED.get(key)
             if hit is None:
                 path = folder / (key.hex() + ".bin")
-                hit = _load(path)
+                hit = _load(path, device)
                 if hit is None:
-                    hit, out = _compile(jitted(), path, args, static)
+                    hit, out = _compile(jitted(), path, device, args, static)
                     _LOADED[key] = _JIT if hit is None else hit
                     if hit is not None:
                         return out

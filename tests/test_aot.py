@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from hrcmap import _aot
-from hrcmap.analysis import analyze
+from hrcmap.analysis import analyze, linear_analysis
 from hrcmap.sim import CoupledParams, SwitchRules, simulate
+from hrcmap.sim._linear import simulate_linear
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,6 +67,40 @@ def test_a_second_process_runs_the_stored_kernels_and_compiles_nothing(tmp_path)
         assert np.array_equal(second[k], plain[k], equal_nan=True), k
 
 
+_DEVICES = textwrap.dedent("""
+    import sys
+    import jax
+    jax.config.update("jax_num_cpu_devices", 2)
+    import numpy as np
+    from hrcmap.analysis import linear_analysis
+
+    A = np.random.default_rng(3).normal(size=(4096, 3, 3))
+    out = linear_analysis(A, chunk=1024)  # chunks sent to both devices in turn
+    np.savez(sys.argv[1], **out)
+""")
+
+
+def test_a_kernel_is_stored_for_each_device_it_runs_on(tmp_path):
+    """With two CPU devices each chunk runs where its arguments are: one executable per
+    device, loaded for that device, the same values as without stored kernels."""
+    cache = tmp_path / "cache"
+    results = []
+    for i, env in enumerate(({"JAX_COMPILATION_CACHE_DIR": str(cache)},
+                             {"JAX_COMPILATION_CACHE_DIR": str(cache)},
+                             {"JAX_COMPILATION_CACHE_DIR": ""})):
+        out = tmp_path / f"{i}.npz"
+        done = subprocess.run([sys.executable, "-c", _DEVICES, str(out)], cwd=ROOT,
+                              check=True, env={**os.environ, "JAX_LOG_COMPILES": "1", **env},
+                              capture_output=True, text=True)
+        results.append((dict(np.load(out)), done.stderr.count("Compiling jit(_linear_jit)")))
+        if i == 0:
+            assert len(list((cache / _aot.FOLDER).glob("*.bin"))) == 2
+    assert results[0][1] >= 1 and results[1][1] == 0 and results[2][1] >= 1
+    for k, v in results[2][0].items():
+        assert np.array_equal(results[0][0][k], v, equal_nan=True), k
+        assert np.array_equal(results[1][0][k], v, equal_nan=True), k
+
+
 def test_hrcmap_aot_0_turns_the_stored_kernels_off(tmp_path):
     cache = tmp_path / "cache"
     _run(tmp_path, "off", JAX_COMPILATION_CACHE_DIR=str(cache), HRCMAP_AOT="0")
@@ -87,6 +122,21 @@ def _points(n, seed):
                                 K_Hp=10.0, K_Hd=50.0, K_Hf=10.0, K_HR=30.0)
 
 
+def _linear_kind():
+    import tomllib
+
+    from helpers import LINEAR_MODEL
+
+    from hrcmap.kinds.linear import Linear
+
+    kind, _ = Linear().bind(tomllib.loads(LINEAR_MODEL)["model"])
+    return kind
+
+
+def _random_A(n, seed):
+    return np.random.default_rng(seed).normal(size=(n, 3, 3))
+
+
 _CASES = [
     ("analysis", lambda: analyze(_points(300, 1))),
     ("analysis, spring, no abscissa",
@@ -97,6 +147,11 @@ _CASES = [
     ("simulation, switched RK4 at a wall",
      lambda: simulate(_points(40, 5), SwitchRules.create(workspace_on=1.0), duration=0.05,
                       dt=0.001, environment="wall", switched=True)),
+    ("linear kind, its matrices",
+     lambda: _linear_kind().matrices({"k": np.linspace(50.0, 150.0, 7), "c": 4.0})),
+    ("linear analysis", lambda: linear_analysis(_random_A(200, 8))),
+    ("linear simulation", lambda: simulate_linear(_random_A(20, 9), np.ones((20, 3)),
+                                                  np.zeros(3), duration=0.1, dt=0.01)),
 ]
 
 

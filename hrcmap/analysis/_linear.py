@@ -93,6 +93,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel_call
 from .._errors import InputError
 from .._x64 import float64
 from .._xla import keep as _keep
@@ -622,8 +623,8 @@ def linear_analysis_point(A, b=None, tol: float = TOL, abscissa: bool = True) ->
 BLOCK = 1024
 
 
-@functools.partial(jax.jit, static_argnums=(2, 3, 4))
-def _linear_jit(A, b, tol, abscissa, has_b):
+@functools.partial(jax.jit, static_argnames=("tol", "abscissa", "has_b"))
+def _linear_jit(A, b, *, tol, abscissa, has_b):
     def block(Ab):
         A, b = Ab
         # Non-finite points are results (module docstring of linear_analysis), masked
@@ -757,8 +758,9 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
         k = i % len(devices)
         dev = devices[k]
         bd = zeros[k] if b is None else jax.device_put(b[sel], dev)
-        pending.append((lo, m, _linear_jit(jax.device_put(A[sel], dev), bd, float(tol),
-                                           bool(abscissa), True)))
+        pending.append((lo, m, kernel_call(lambda: _linear_jit, "linear-analysis",
+                                           jax.device_put(A[sel], dev), bd, tol=float(tol),
+                                           abscissa=bool(abscissa), has_b=True)))
         # One chunk per device plus one in flight: the host prepares one while the
         # kernels run, and memory stays bounded by the chunk size. A finished chunk's
         # numpy fallback runs here too, while the other devices compute.

@@ -59,6 +59,13 @@ class LinearModelSpec:
         """Number of states."""
         return len(self.states)
 
+    def _aot_key(self):
+        # What the matrices' program follows from (hrcmap._aot): each entry's text is
+        # compiled the same way by the same source.
+        return (self.states, tuple(self.parameters.items()),
+                tuple(tuple(e.text for e in row) for row in self.A),
+                tuple(e.text for e in self.b), self.x0)
+
     @property
     def used_names(self) -> frozenset[str]:
         """The parameters that occur in A or b (a declared name may go unused)."""

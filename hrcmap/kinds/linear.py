@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .._aot import kernel_call
 from .._x64 import float64
 from ._linear_kind import LinearKind
 from ._linear_model import LinearModelSpec, parse_linear_model
@@ -42,7 +43,7 @@ def _matrices_kernel():
     took ~70% of a sweep chunk's time (~450 dispatches a chunk)."""
     import jax
 
-    return jax.jit(lambda spec, values: spec.matrices(values), static_argnums=0)
+    return jax.jit(lambda values, *, spec: spec.matrices(values), static_argnames="spec")
 
 _MODEL_KEYS = ("states", "A", "b", "x0", "parameters")
 
@@ -78,7 +79,8 @@ class Linear(LinearKind):
     def matrices(self, values):
         used = {k: np.asarray(v, dtype=np.float64) for k, v in values.items()
                 if k in self.spec.parameters}
-        A, b = _matrices_kernel()(self.spec, used)
+        # From the stored executable where there is one (hrcmap._aot).
+        A, b = kernel_call(_matrices_kernel, "linear-matrices", used, spec=self.spec)
         return np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64)
 
     def x0(self, values, cfg):

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._aot import kernel_call
 from .._x64 import float64
 
 __all__ = ["simulate_linear", "LINEAR_INTEGRATORS", "DIVERGE_BOUND"]
@@ -86,7 +87,8 @@ def simulate_linear(A, b, x0, *, duration: float, dt: float, integrator: str = "
     b = jnp.asarray(b, jnp.float64)
     x0 = jnp.broadcast_to(jnp.asarray(x0, jnp.float64), b.shape)
     steps = int(round(duration / dt))
-    x, peak, div, t_div = _run(A, b, x0, float(dt), steps, integrator)
+    x, peak, div, t_div = kernel_call(lambda: _run, "linear-simulate", A, b, x0, float(dt),
+                                      steps=steps, integrator=integrator)
     x, div = np.asarray(x), np.asarray(div)
     return {"final": np.where(div[:, None], np.nan, x), "peak": np.asarray(peak),
             "diverged": div, "t_diverged": np.asarray(t_div)}

@@ -326,6 +326,31 @@ def _machine_parallelism(workers, n=10_000_000):
     return workers * one / many
 
 
+def _stream(n, size=64 << 20):
+    """Seconds for n copies of a `size`-byte array (memory-bound: a chunk's kernel,
+    blosc and checksum each stream tens of MB)."""
+    a = np.ones(size // 8)
+    b = np.empty_like(a)
+    np.copyto(b, a)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        np.copyto(b, a)
+    return time.perf_counter() - t0
+
+
+def _memory_parallelism(workers, n=150):
+    """Throughput of `workers` memory-bound copy loops (64 MiB arrays, beyond the caches)
+    in processes against one: what a memory-heavy workload such as an analysis sweep can
+    gain from more cores here (the cores share the memory bus and last-level cache)."""
+    import multiprocessing
+
+    one = _stream(n)
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        pool.map(_stream, [1] * workers)  # started
+        many = max(pool.map(_stream, [n] * workers))
+    return workers * one / many
+
+
 def _eigvals_grid(a, b, block=1 << 18):
     """numpy.linalg.eigvals verdicts on the same a x b grid as the sweep (time in s)."""
     K_Rp, K_Rf = (v.ravel() for v in np.meshgrid(np.linspace(0, 10, a), np.linspace(-5, 10, b),
@@ -536,25 +561,30 @@ def _stored_kernels(tmp, cases):
 def bench_workers(quick: bool):
     """--workers speed-up on sweeps whose compute outweighs the workers' start-up.
 
-    Each forked worker pays a fixed cost before its first chunk (JAX traces and lowers the
-    kernels, ~0.3-0.6 s here, and reads them from the compilation cache), on top of the
-    parent's start-up; on the scale section's sweeps (1e6-4e6 analysis points, 32768
-    simulated points of 2 s) that cost is as large as the compute. Here: an analysis-only
+    Each forked worker pays a fixed cost before its first chunk (it loads the stored
+    kernels, hrcmap._aot: ~0.1 s each here; JAX alone traced and lowered them and read them
+    from its cache, ~0.3-0.35 s each), on top of the parent's start-up; on the scale
+    section's sweeps (1e6-4e6 analysis points, 32768 simulated points of 2 s) that cost is
+    as large as the compute. Here: an analysis-only
     map of 3.2e7 points and simulated maps of 65536 and 262144 points x 25000 steps
     (about 6, 7 and 26 s on one core of the 2-core machine; at 8e6 points and 5000 steps,
     the sizes before the exact integrator got faster, the start-up was still a fifth of
     one worker's time), each as one worker pinned to one CPU (what a second core is
     measured against) and as `cores` workers, alternated, best of 3; the executor's own
     wall time (manifest) and the whole process. A simulated worker's start-up (the
-    analysis and simulator kernels traced, lowered and read from the cache: ~0.7 s) is
-    paid by each worker at once, so it bounds the speed-up of the 8-chunk map near 1.75x
-    on 2 cores; the 32-chunk map shows the steady state. ``--quick``: 2e6 points, 16384
+    analysis and simulator kernels: ~0.2 s loaded, ~0.7 s traced, lowered and read from
+    JAX's cache) is paid by each worker at once, so it bounded the speed-up of the 8-chunk
+    map near 1.75x on 2 cores before the kernels were stored; the 32-chunk map shows the
+    steady state. Beside the machine's parallelism for CPU loops, its parallelism for
+    memory-bound copies: an analysis chunk streams its ~50 MB through the kernel, blosc
+    and the checksum, so its speed-up is bounded by the memory bus's. ``--quick``: 2e6 points, 16384
     points x 2000 steps.
     """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     one = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     res = {"cores": cores, "load_before": os.getloadavg(),
-           "machine_parallelism": [_machine_parallelism(cores)]}
+           "machine_parallelism": [_machine_parallelism(cores)],
+           "memory_parallelism": [_memory_parallelism(cores)]}
     side = 1414 if quick else 5657
     a, b, dur = (128, 128, 2.0) if quick else (256, 256, 25.0)
     sim = f"[simulate]\nduration = {dur}\ndt = 0.001\n"
@@ -579,15 +609,18 @@ def bench_workers(quick: bool):
                                 "inner_s": min(r[1] for r in rs),
                                 "inner_runs": [r[1] for r in rs]} for k, rs in runs.items()}}
     res["machine_parallelism"].append(_machine_parallelism(cores))
+    res["memory_parallelism"].append(_memory_parallelism(cores))
     res["load_after"] = os.getloadavg()
     return res
 
 
 def print_workers(r):
     print("workers: %d cores, load average %.1f before, %.1f after; machine parallelism "
-          "(%d CPU loops against one) %s"
+          "(%d CPU loops against one) %s; memory parallelism (%d copy loops of 64 MiB "
+          "arrays against one) %s"
           % (r["cores"], r["load_before"][0], r["load_after"][0], r["cores"],
-             " and ".join("%.2f" % x for x in r["machine_parallelism"])))
+             " and ".join("%.2f" % x for x in r["machine_parallelism"]), r["cores"],
+             " and ".join("%.2f" % x for x in r.get("memory_parallelism", []))))
     for name in ("analysis", "simulated", "simulated, 32 chunks"):
         if name not in r:
             continue

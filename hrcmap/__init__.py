@@ -6,9 +6,14 @@ Subpackages: :mod:`hrcmap.sim` (models and integrators), :mod:`hrcmap.analysis`
 :mod:`hrcmap.reports` (figures and documents), and the thin :mod:`hrcmap.cli`.
 """
 
+import time
 from importlib.metadata import PackageNotFoundError, version
 
-from ._errors import InputError
+#: When this process imported hrcmap: a source file changed later may differ from the
+#: code running here, so the stored kernels are not used (hrcmap._aot).
+_IMPORTED_AT = time.time()
+
+from ._errors import InputError  # noqa: E402 - after the time it was imported at
 
 try:
     __version__ = version("hrcmap")

@@ -66,26 +66,35 @@ def _canon(v):
     raise _UnkeyableError(type(v).__name__)
 
 
-def _source_digest(root: Path) -> bytes:
-    """Every module's path and bytes under `root`."""
+def _source_digest(root: Path, since: float | None = None) -> bytes | None:
+    """Every module's path and bytes under `root`; None where a file changed after
+    `since` (a time.time()): the code running may then not be the code on disk."""
     import xxhash
 
     h = xxhash.xxh3_128()
     for f in sorted(root.rglob("*.py")):
+        if since is not None and f.stat().st_mtime > since:
+            return None
         h.update(str(f.relative_to(root)).encode() + b"\0")
         h.update(f.read_bytes() + b"\0")
     return h.digest()
 
 
 @functools.cache
-def _environment() -> bytes:
+def _environment() -> bytes | None:
     """What every key shares: hrcmap's source, the versions, the backend, the CPU (~4 ms,
-    once per process)."""
+    once per process); None where hrcmap's source changed since this process imported
+    it (an edit in a running notebook): then every kernel runs its jit."""
     import jax
     import jaxlib
 
+    import hrcmap
+
+    source = _source_digest(Path(__file__).resolve().parent, since=hrcmap._IMPORTED_AT)
+    if source is None:
+        return None
     client = jax.devices()[0].client
-    return _source_digest(Path(__file__).resolve().parent) + repr((
+    return source + repr((
         jax.__version__, jaxlib.__version__, np.__version__, sys.version, client.platform,
         client.platform_version, os.environ.get("XLA_FLAGS", ""), _cpu())).encode()
 
@@ -251,7 +260,7 @@ def kernel_call(jitted, name: str, *args, **static):
     **Returns:** the kernel's outputs, the same values as ``jitted()(*args, **static)``.
     """
     folder = _folder()
-    if folder is None:
+    if folder is None or _environment() is None:
         return jitted()(*args, **static)
     import jax
 

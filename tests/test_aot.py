@@ -271,6 +271,7 @@ def test_the_source_digest_follows_every_byte(tmp_path):
     (tree / "sub").mkdir(parents=True)
     (tree / "a.py").write_text("x = 1\n")
     (tree / "sub" / "b.py").write_text("y = 2\n")
+    assert _aot._source_digest(tree, since=0.0) is None  # changed since then
     first = _aot._source_digest(tree)
     assert _aot._source_digest(tree) == first
     (tree / "sub" / "b.py").write_text("y = 3\n")
@@ -279,6 +280,25 @@ def test_the_source_digest_follows_every_byte(tmp_path):
     assert _aot._source_digest(tree) == first
     (tree / "sub" / "b.py").rename(tree / "sub" / "c.py")  # a moved module
     assert _aot._source_digest(tree) != first
+
+
+def test_a_source_changed_since_the_import_turns_the_stored_kernels_off(stored, monkeypatch):
+    """The key holds hrcmap's source as it is on disk; a file changed after this process
+    imported hrcmap may not be the code running, so nothing is loaded or stored."""
+    import hrcmap
+
+    monkeypatch.setattr(hrcmap, "_IMPORTED_AT", 0.0)  # every file is newer
+    _aot._environment.cache_clear()
+    try:
+        p = _points(100, 10)
+        a = analyze(p)
+        assert not stored.exists()
+        monkeypatch.setattr(_aot, "_folder", lambda: None)
+        _equal(a, analyze(p))
+    finally:
+        monkeypatch.undo()
+        _aot._environment.cache_clear()
+    assert _aot._environment() is not None
 
 
 def test_the_folder_keeps_the_newest_files(tmp_path, monkeypatch):

@@ -5,9 +5,20 @@ JAX's persistent compilation cache is keyed by the lowered program, so every new
 the 2-core machine, ~0.3 s for the analysis kernel and ~0.35 s for the simulator's in each
 worker, before its first chunk computes. This module keeps each kernel's compiled
 executable (:mod:`jax.experimental.serialize_executable`) under a key of everything that
-determines the program without building it: hrcmap's source, JAX's versions and
-configuration, the CPU, ``XLA_FLAGS``, the kernel's static arguments and its arguments'
-shapes and dtypes. A process that finds its key loads the executable (~0.1 s) and runs it.
+determines the program without building it: hrcmap's source and version, JAX's versions
+and configuration (as the calling thread sees it), the CPU, ``XLA_FLAGS``, the kernel's
+static arguments, the module globals it reads while traced (``trace_globals``), its
+arguments' tree, shapes, dtypes and weak types, and their device. A process that finds
+its key loads the executable (~0.1 s), runs it once waiting for the result, and keeps it.
+
+A stored kernel is compiled afresh once: an executable that JAX read from its own cache
+serializes without its functions ("Function ... not found" when run), so the compile
+carries a debug option at its default value, which JAX's cache has no entry for, and is
+not written to JAX's cache; what is stored is loaded back and run before it is kept.
+Where hrcmap's source changed after the process imported it (checked by modification and
+change times at each new key), nothing is loaded or stored: the code running may not be
+the code on disk. Files are written readable by their owner alone, and a file another
+user owns or may write is not loaded.
 
 It is used where JAX's persistent cache is (the command line keeps one; an API caller may
 set ``jax_compilation_cache_dir``), in the folder ``hrcmap-aot`` inside it, and trusted
@@ -19,10 +30,12 @@ does not load or run, a JAX without the API) falls back to the kernel's ``jax.ji
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import pickle
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
@@ -66,15 +79,32 @@ def _canon(v):
     raise _UnkeyableError(type(v).__name__)
 
 
+def _changed_since(files, since: float) -> bool:
+    """Whether a file was written after `since` (a time.time()). The inode's change time
+    too: a copy that keeps the old modification time (``cp -p``, ``rsync -a``) cannot keep
+    it."""
+    for f in files:
+        st = f.stat()
+        if max(st.st_mtime, st.st_ctime) > since:
+            return True
+    return False
+
+
+def _sources(root: Path) -> list[Path]:
+    return sorted(root.rglob("*.py"))
+
+
 def _source_digest(root: Path, since: float | None = None) -> bytes | None:
-    """Every module's path and bytes under `root`; None where a file changed after
-    `since` (a time.time()): the code running may then not be the code on disk."""
+    """Every module's path and bytes under `root`; None where there is none (an install
+    without sources) or a file changed after `since`: the code running may then not be
+    the code on disk."""
     import xxhash
 
+    files = _sources(root)
+    if not files or (since is not None and _changed_since(files, since)):
+        return None
     h = xxhash.xxh3_128()
-    for f in sorted(root.rglob("*.py")):
-        if since is not None and f.stat().st_mtime > since:
-            return None
+    for f in files:
         h.update(str(f.relative_to(root)).encode() + b"\0")
         h.update(f.read_bytes() + b"\0")
     return h.digest()
@@ -95,8 +125,9 @@ def _environment() -> bytes | None:
         return None
     client = jax.devices()[0].client
     return source + repr((
-        jax.__version__, jaxlib.__version__, np.__version__, sys.version, client.platform,
-        client.platform_version, os.environ.get("XLA_FLAGS", ""), _cpu())).encode()
+        hrcmap.__version__, jax.__version__, jaxlib.__version__, np.__version__,
+        sys.version, client.platform, client.platform_version,
+        os.environ.get("XLA_FLAGS", ""), _cpu())).encode()
 
 
 def _cpu() -> str:
@@ -111,13 +142,25 @@ def _cpu() -> str:
         return platform.machine() + " " + platform.processor()
 
 
+_DTYPES: dict = {}
+
+
+def _dtype(dt) -> str:
+    # str(dtype), once per dtype (~7 us each time); .str alone names several ml_dtypes
+    # types alike (bfloat16 and others are '<V2').
+    name = _DTYPES.get(dt)
+    if name is None:
+        name = _DTYPES[dt] = str(dt)
+    return name
+
+
 def _aval(a):
     """What jit's cache sees of an argument: shape, dtype, weak type."""
     aval = getattr(a, "aval", None)  # a jax.Array
     if aval is not None:
-        return (aval.shape, aval.dtype.str, aval.weak_type)  # .str: .name costs ~7 us
+        return (aval.shape, _dtype(aval.dtype), aval.weak_type)
     if isinstance(a, (np.ndarray, np.generic)):
-        return (a.shape, a.dtype.str, False)
+        return (a.shape, _dtype(a.dtype), False)
     if type(a) in (bool, int, float, complex):  # Python numbers are weakly typed
         return ((), type(a).__name__, True)
     raise _UnkeyableError(type(a).__name__)
@@ -143,19 +186,30 @@ def _device(leaves):
     return default
 
 
-_CONFIG: list = [None, ""]
+#: Options that change where and whether programs are cached or logged, not a program
+#: (_compile_uncached sets one while other threads may be making keys).
+_NOT_PROGRAM = ("jax_compilation_cache", "jax_persistent_cache", "jax_enable_compilation_cache",
+                "jax_log_compiles", "jax_explain_cache_misses", "jax_logging_level")
+
+#: (configuration, its text): one tuple, replaced whole, so that a thread reads a pair
+#: that belongs together.
+_CONFIG: tuple = (None, "")
 
 
 def _config() -> str:
     """JAX's configuration as this thread sees it (context managers such as
     ``jax.enable_x64`` included), as text, rebuilt only when a value changed (~50 us for
     its 130-odd flags)."""
+    global _CONFIG
     import jax
 
     now = tuple(jax.config.values.items())
-    if now != _CONFIG[0]:
-        _CONFIG[:] = [now, repr(sorted((k, repr(v)) for k, v in now))]
-    return _CONFIG[1]
+    last = _CONFIG
+    if now == last[0]:
+        return last[1]
+    text = repr(sorted((k, repr(v)) for k, v in now if not k.startswith(_NOT_PROGRAM)))
+    _CONFIG = (now, text)
+    return text
 
 
 def _key(name: str, args: tuple, static: dict, device=None) -> bytes:
@@ -166,8 +220,8 @@ def _key(name: str, args: tuple, static: dict, device=None) -> bytes:
     avals = [_aval(a) for a in leaves]
     h = xxhash.xxh3_128(_environment())
     device = _device(leaves) if device is None else device
-    h.update(repr((name, _canon(static), str(tree), avals, device.platform,
-                   device.id)).encode())
+    h.update(repr((name, _canon(static), str(tree), avals, device.platform, device.id,
+                   device.device_kind, getattr(device, "compute_capability", None))).encode())
     h.update(_config().encode())
     return h.digest()
 
@@ -185,8 +239,14 @@ def _load(path: Path, device):
     from jax.experimental.serialize_executable import deserialize_and_load
 
     try:
+        st = path.stat()
+        # Only a file of this user's own (or root's), writable by nobody else: loading
+        # one runs its code.
+        if st.st_uid not in (os.getuid(), 0) or st.st_mode & 0o022:
+            return None
         data = path.read_bytes()
-    except OSError:
+        os.utime(path)  # recently used: kept by _prune
+    except (OSError, AttributeError):  # AttributeError: no os.getuid (Windows)
         return None
     if not data.startswith(_MAGIC):
         return None
@@ -201,27 +261,39 @@ def _compile(jitted, path: Path, device, args: tuple, static: dict):
     """The kernel compiled afresh, stored, and loaded back from what was stored (so that
     the code that runs is the code the next process will load), with its outputs for
     `args`; or None where any step fails."""
-    import jax
     from jax.experimental.serialize_executable import deserialize_and_load, serialize
-
-    from ._io import write_bytes_atomic
 
     try:
         compiled = _compile_uncached(jitted.lower(*args, **static))
         blob = _MAGIC + pickle.dumps(serialize(compiled))
         loaded = deserialize_and_load(*pickle.loads(blob[len(_MAGIC):]),
                                       execution_devices=[device])
-        out = loaded(*args)
-        jax.block_until_ready(out)  # a broken executable fails when it runs
     except Exception:  # noqa: BLE001 - the kernel's jit instead
         return None, None
+    out = _run_checked(loaded, args)
+    if out is None:
+        return None, None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes_atomic(path, blob, sync=False)
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        _write(path, blob)
         _prune(path.parent)
     except OSError:  # a read-only cache: this process still runs the loaded kernel
         pass
     return loaded, out
+
+
+def _write(path: Path, blob: bytes) -> None:
+    """`blob` to `path` by a rename, as a file only this user may read and write (mkstemp's
+    0600, whatever the umask: _load refuses a file others may write)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _compile_uncached(lowered):
@@ -239,12 +311,35 @@ def _compile_uncached(lowered):
 
 
 def _prune(folder: Path) -> None:
+    """Keep the :data:`KEEP` most recently used files (a load touches its file; files
+    being written end in .tmp)."""
     files = sorted(folder.glob("*.bin"), key=lambda f: f.stat().st_mtime)
     for f in files[:-KEEP]:
         f.unlink(missing_ok=True)
 
 
-def kernel_call(jitted, name: str, *args, **static):
+def _run_checked(compiled, args):
+    """`compiled(*args)`, waited for (a broken executable fails when it runs), or None."""
+    import jax
+
+    try:
+        out = compiled(*args)
+        jax.block_until_ready(out)
+    except Exception:  # noqa: BLE001 - the caller compiles afresh or runs the jit
+        return None
+    return out
+
+
+def _source_unchanged() -> bool:
+    """hrcmap's source still as this process imported it (checked at each new key: a
+    module reloaded or imported after an edit would otherwise get the old key)."""
+    import hrcmap
+
+    return not _changed_since(_sources(Path(__file__).resolve().parent),
+                              hrcmap._IMPORTED_AT)
+
+
+def kernel_call(jitted, name: str, *args, trace_globals: tuple = (), **static):
     """``jitted(*args, **static)``, from the stored executable where there is one.
 
     **Arguments:**
@@ -253,6 +348,8 @@ def kernel_call(jitted, name: str, *args, **static):
       only where the stored executable cannot serve: building it may compile).
     - `name`: the kernel's name, part of its key.
     - `args`: the kernel's array arguments (pytrees of :class:`jax.Array`).
+    - `trace_globals`: the values of module globals that the kernel reads while it is
+      traced and that a caller may change at run time (a tile size), part of its key.
     - `static`: the kernel's static arguments (``static_argnames``): None, bool, int,
       float, str, tuples, frozensets and dicts of them, and objects whose class has an
       ``_aot_key(self)`` method returning such values that determine the program.
@@ -266,7 +363,7 @@ def kernel_call(jitted, name: str, *args, **static):
 
     try:
         device = _device(jax.tree_util.tree_leaves(args))
-        key = _key(name, args, static, device)
+        key = _key(name, args, {**static, " trace_globals": trace_globals}, device)
     except _UnkeyableError:
         return jitted()(*args, **static)
     hit = _LOADED.get(key)
@@ -274,16 +371,23 @@ def kernel_call(jitted, name: str, *args, **static):
         with _LOCK:  # threads of one process: one of them compiles or loads
             hit = _LOADED.get(key)
             if hit is None:
+                if not _source_unchanged():
+                    _LOADED[key] = _JIT
+                    return jitted()(*args, **static)
                 path = folder / (key.hex() + ".bin")
-                hit = _load(path, device)
-                if hit is None:
-                    hit, out = _compile(jitted(), path, device, args, static)
-                    _LOADED[key] = _JIT if hit is None else hit
-                    if hit is not None:
-                        return out
-                    hit = _JIT
-                else:
-                    _LOADED[key] = hit
+                loaded = _load(path, device)
+                out = None if loaded is None else _run_checked(loaded, args)
+                if out is not None:
+                    _LOADED[key] = loaded
+                    return out
+                if loaded is not None:  # loads but does not run: not kept
+                    with contextlib.suppress(OSError):
+                        path.unlink()
+                hit, out = _compile(jitted(), path, device, args, static)
+                _LOADED[key] = _JIT if hit is None else hit
+                if hit is not None:
+                    return out
+                hit = _JIT
     if hit is _JIT:
         return jitted()(*args, **static)
     return hit(*args)

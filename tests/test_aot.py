@@ -301,6 +301,100 @@ def test_a_source_changed_since_the_import_turns_the_stored_kernels_off(stored, 
     assert _aot._environment() is not None
 
 
+def test_a_source_changed_after_the_first_kernel_is_seen_at_the_next_key(stored, monkeypatch):
+    """A module reloaded or first imported after an edit: the next new key checks the
+    files again and runs the jit."""
+    import hrcmap
+
+    analyze(_points(100, 11))  # the environment's digest is taken
+    monkeypatch.setattr(hrcmap, "_IMPORTED_AT", 0.0)
+    p = _points(200, 12)  # another kernel size: a new key
+    a = analyze(p)
+    assert len(list(stored.glob("*.bin"))) == 1
+    assert _aot._JIT in _aot._LOADED.values()
+    monkeypatch.setattr(_aot, "_folder", lambda: None)
+    _equal(a, analyze(p))
+
+
+def test_a_global_read_while_tracing_is_part_of_the_key(stored, monkeypatch):
+    """A tile size changed at run time (as tests of the tiling do) is another program."""
+    from hrcmap.sim import _simulate
+
+    p = _points(300, 13)
+    simulate(p, duration=0.02, dt=0.001)
+    monkeypatch.setattr(_simulate, "TILE_EXACT", 64)
+    _simulate._batch_kernel.cache_clear()
+    try:
+        patched = simulate(p, duration=0.02, dt=0.001)
+        assert len(list(stored.glob("*.bin"))) == 2
+        monkeypatch.setattr(_aot, "_folder", lambda: None)
+        _equal(patched, simulate(p, duration=0.02, dt=0.001))
+    finally:
+        monkeypatch.undo()
+        _simulate._batch_kernel.cache_clear()
+
+
+def test_a_stored_file_that_does_not_run_is_replaced(stored, monkeypatch):
+    p = _points(100, 14)
+    ref = analyze(p)
+    (path,) = stored.glob("*.bin")
+    monkeypatch.setattr(_aot, "_LOADED", {})
+    real_load = _aot._load
+
+    def broken(path, device):
+        assert real_load(path, device) is not None
+
+        def run(*args):
+            raise RuntimeError("NOT_FOUND: Function wrapped_multiply not found")
+        return run
+
+    monkeypatch.setattr(_aot, "_load", broken)
+    _equal(analyze(p), ref)
+    monkeypatch.setattr(_aot, "_load", real_load)
+    assert path.read_bytes().startswith(_aot._MAGIC)
+    (loaded,) = _aot._LOADED.values()
+    assert loaded is not _aot._JIT
+
+
+def test_a_file_others_may_write_is_not_loaded(stored, monkeypatch):
+    p = _points(100, 15)
+    ref = analyze(p)
+    (path,) = stored.glob("*.bin")
+    assert path.stat().st_mode & 0o777 == 0o600  # whatever the umask
+    device = jax.local_devices()[0]
+    assert _aot._load(path, device) is not None
+    path.chmod(0o666)
+    assert _aot._load(path, device) is None
+    monkeypatch.setattr(_aot, "_LOADED", {})
+    _equal(analyze(p), ref)  # compiled again, stored as this user's own
+    assert path.stat().st_mode & 0o777 == 0o600
+
+
+def test_threads_with_their_own_configuration_get_their_own_keys():
+    import threading
+
+    with jax.enable_x64(True):
+        x = jax.device_put(np.zeros(128))
+    keys = {"highest": set(), "default": set()}
+
+    def make(precision):
+        with jax.enable_x64(True):
+            for _ in range(300):
+                if precision == "highest":
+                    with jax.default_matmul_precision("highest"):
+                        keys[precision].add(_aot._key("analyze", (x,), _static()))
+                else:
+                    keys[precision].add(_aot._key("analyze", (x,), _static()))
+
+    threads = [threading.Thread(target=make, args=(k,)) for k in keys]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(keys["highest"]) == len(keys["default"]) == 1
+    assert keys["highest"] != keys["default"]
+
+
 def test_the_folder_keeps_the_newest_files(tmp_path, monkeypatch):
     monkeypatch.setattr(_aot, "KEEP", 2)
     for i in range(4):
@@ -308,5 +402,7 @@ def test_the_folder_keeps_the_newest_files(tmp_path, monkeypatch):
         f.write_bytes(b"x")
         os.utime(f, (1000 + i, 1000 + i))
     (tmp_path / "other.txt").write_text("not ours")
+    (tmp_path / ".5.abc.tmp").write_bytes(b"being written")
     _aot._prune(tmp_path)
-    assert sorted(f.name for f in tmp_path.iterdir()) == ["2.bin", "3.bin", "other.txt"]
+    assert sorted(f.name for f in tmp_path.iterdir()) == [".5.abc.tmp", "2.bin", "3.bin",
+                                                          "other.txt"]

@@ -760,7 +760,8 @@ def linear_analysis(A, b=None, *, tol: float = TOL, abscissa: bool = True,
         bd = zeros[k] if b is None else jax.device_put(b[sel], dev)
         pending.append((lo, m, kernel_call(lambda: _linear_jit, "linear-analysis",
                                            jax.device_put(A[sel], dev), bd, tol=float(tol),
-                                           abscissa=bool(abscissa), has_b=True)))
+                                           abscissa=bool(abscissa), has_b=True,
+                                           trace_globals=(BLOCK, UNROLL_MAX))))
         # One chunk per device plus one in flight: the host prepares one while the
         # kernels run, and memory stays bounded by the chunk size. A finished chunk's
         # numpy fallback runs here too, while the other devices compute.

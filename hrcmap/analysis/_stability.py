@@ -523,7 +523,7 @@ def _analyze_jit(p, *, environment, abscissa, batched, size):
 
 def _analyze(p, **static):
     """The analysis kernel, from the stored executable where there is one (hrcmap._aot)."""
-    return kernel_call(lambda: _analyze_jit, "analyze", p, **static)
+    return kernel_call(lambda: _analyze_jit, "analyze", p, trace_globals=(_TILE,), **static)
 
 
 def _kernel_size(m: int) -> int:

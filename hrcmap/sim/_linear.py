@@ -88,7 +88,8 @@ def simulate_linear(A, b, x0, *, duration: float, dt: float, integrator: str = "
     x0 = jnp.broadcast_to(jnp.asarray(x0, jnp.float64), b.shape)
     steps = int(round(duration / dt))
     x, peak, div, t_div = kernel_call(lambda: _run, "linear-simulate", A, b, x0, float(dt),
-                                      steps=steps, integrator=integrator)
+                                      steps=steps, integrator=integrator,
+                                      trace_globals=(DIVERGE_BOUND,))
     x, div = np.asarray(x), np.asarray(div)
     return {"final": np.where(div[:, None], np.nan, x), "peak": np.asarray(peak),
             "diverged": div, "t_diverged": np.asarray(t_div)}

@@ -534,7 +534,8 @@ def _batch_kernel():
 def _simulate_batch(p, rules, X0, **static):
     # From the stored executable where there is one (hrcmap._aot): no tracing, lowering
     # or compile-options probe in a new process.
-    return kernel_call(_batch_kernel, "simulate", p, rules, X0, **static)
+    return kernel_call(_batch_kernel, "simulate", p, rules, X0,
+                       trace_globals=(TILE, TILE_EXACT), **static)
 
 
 def _default_decimate(n_steps: int, target: int = 200) -> int:

@@ -13,7 +13,7 @@ its key loads the executable (~0.1 s), runs it once waiting for the result, and 
 
 A stored kernel is compiled afresh once: an executable that JAX read from its own cache
 serializes without its functions ("Function ... not found" when run), so the compile
-carries a debug option at its default value, which JAX's cache has no entry for, and is
+carries an XLA option at its default value, which JAX's cache has no entry for, and is
 not written to JAX's cache; what is stored is loaded back and run before it is kept.
 Where hrcmap's source changed after the process imported it (checked by modification and
 change times at each new key), nothing is loaded or stored: the code running may not be
@@ -25,7 +25,9 @@ set ``jax_compilation_cache_dir``), in the folder ``hrcmap-aot`` inside it, and 
 as that cache is: both hold machine code that the process runs, so the folder must be
 the user's own. ``HRCMAP_AOT=0`` turns it off (every process traces and lowers again, as
 JAX alone does). Anything unexpected (a static argument without a stable key, a file that
-does not load or run, a JAX without the API) falls back to the kernel's ``jax.jit``.
+does not load or run, a JAX without the API) falls back to the kernel's ``jax.jit``; a
+kernel that could not be stored leaves an empty ``<key>.jit`` file, so that later processes
+go to the jit at once.
 """
 
 from __future__ import annotations
@@ -49,10 +51,11 @@ FOLDER = "hrcmap-aot"
 #: every change of hrcmap's source or of JAX makes new keys).
 KEEP = 64
 _MAGIC = b"hrcmap-aot 1\n"
-#: A debug option at its default value: it changes JAX's cache key, not the code, so the
+#: An XLA option at its default value: it changes JAX's cache key (the compile options are
+#: part of it, but not the dump options, which JAX leaves out), not the code, so the
 #: kernel is compiled afresh instead of read from JAX's cache (an executable that JAX read
 #: from its cache serializes without its functions: "Function ... not found" when run).
-_FRESH = {"xla_dump_hlo_as_text": False}
+_FRESH = {"xla_cpu_enable_fast_math": False}
 
 _LOADED: dict[bytes, object] = {}
 _LOCK = threading.Lock()
@@ -297,7 +300,7 @@ def _write(path: Path, blob: bytes) -> None:
 
 
 def _compile_uncached(lowered):
-    """`lowered` compiled with the debug option that JAX's cache has no entry for, and
+    """`lowered` compiled with the option (_FRESH) that JAX's cache has no entry for, and
     not written to that cache: its entry, read by a later process, would serialize
     broken, so a kernel whose file is gone (pruned) would never be stored again."""
     import jax
@@ -375,6 +378,10 @@ def kernel_call(jitted, name: str, *args, trace_globals: tuple = (), **static):
                     _LOADED[key] = _JIT
                     return jitted()(*args, **static)
                 path = folder / (key.hex() + ".bin")
+                skip = path.with_suffix(".jit")
+                if skip.exists():  # an earlier process could not store it: the jit
+                    _LOADED[key] = _JIT
+                    return jitted()(*args, **static)
                 loaded = _load(path, device)
                 out = None if loaded is None else _run_checked(loaded, args)
                 if out is not None:
@@ -387,6 +394,11 @@ def kernel_call(jitted, name: str, *args, trace_globals: tuple = (), **static):
                 _LOADED[key] = _JIT if hit is None else hit
                 if hit is not None:
                     return out
+                # Not tried again by later processes (each try costs a compile): an empty
+                # file says so; removing the folder (or HRCMAP_AOT=0) starts afresh.
+                with contextlib.suppress(OSError):
+                    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+                    _write(skip, b"")
                 hit = _JIT
     if hit is _JIT:
         return jitted()(*args, **static)

@@ -101,6 +101,25 @@ def test_a_kernel_is_stored_for_each_device_it_runs_on(tmp_path):
         assert np.array_equal(results[1][0][k], v, equal_nan=True), k
 
 
+def test_kernels_already_in_jaxs_cache_are_stored_too(tmp_path):
+    """A user's JAX cache holds the kernels from runs before the stored kernels (or with
+    HRCMAP_AOT=0): the kernel is still compiled afresh for storing (a copy of JAX's cached
+    executable serializes broken), so the next process compiles nothing."""
+    cache = tmp_path / "cache"
+    env = {"JAX_COMPILATION_CACHE_DIR": str(cache),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    plain, _ = _run(tmp_path, "jax-cache-only", HRCMAP_AOT="0", **env)
+    assert [f for f in cache.iterdir() if f.name.startswith("jit__analyze_jit-")]
+    first, _ = _run(tmp_path, "first", **env)
+    assert len(list((cache / _aot.FOLDER).glob("*.bin"))) == 2
+    assert not list((cache / _aot.FOLDER).glob("*.jit"))
+    second, compiled = _run(tmp_path, "second", **env)
+    assert compiled == []
+    for k in plain:
+        assert np.array_equal(first[k], plain[k], equal_nan=True), k
+        assert np.array_equal(second[k], plain[k], equal_nan=True), k
+
+
 def test_hrcmap_aot_0_turns_the_stored_kernels_off(tmp_path):
     cache = tmp_path / "cache"
     _run(tmp_path, "off", JAX_COMPILATION_CACHE_DIR=str(cache), HRCMAP_AOT="0")
@@ -215,7 +234,11 @@ def test_a_kernel_that_cannot_be_stored_runs_its_jit_and_is_not_tried_again(
     _equal(a, analyze(p))
     _equal(b, a)
     assert tries == [1]
-    assert not stored.exists() or not list(stored.glob("*.bin"))
+    assert not list(stored.glob("*.bin"))
+    (marker,) = stored.glob("*.jit")  # later processes go to the jit at once
+    monkeypatch.setattr(_aot, "_LOADED", {})
+    _equal(analyze(p), a)
+    assert tries == [1]
 
 
 def test_a_static_argument_without_a_stable_key_runs_the_jit(stored):

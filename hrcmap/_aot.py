@@ -37,7 +37,6 @@ import functools
 import os
 import pickle
 import sys
-import tempfile
 import threading
 from pathlib import Path
 
@@ -97,14 +96,13 @@ def _sources(root: Path) -> list[Path]:
     return sorted(root.rglob("*.py"))
 
 
-def _source_digest(root: Path, since: float | None = None) -> bytes | None:
+def _source_digest(root: Path) -> bytes | None:
     """Every module's path and bytes under `root`; None where there is none (an install
-    without sources) or a file changed after `since`: the code running may then not be
-    the code on disk."""
+    without sources)."""
     import xxhash
 
     files = _sources(root)
-    if not files or (since is not None and _changed_since(files, since)):
+    if not files:
         return None
     h = xxhash.xxh3_128()
     for f in files:
@@ -116,14 +114,14 @@ def _source_digest(root: Path, since: float | None = None) -> bytes | None:
 @functools.cache
 def _environment() -> bytes | None:
     """What every key shares: hrcmap's source, the versions, the backend, the CPU (~4 ms,
-    once per process); None where hrcmap's source changed since this process imported
-    it (an edit in a running notebook): then every kernel runs its jit."""
+    once per process); None without sources: then every kernel runs its jit. (A source
+    changed since the import is caught at each new key, :func:`_source_unchanged`.)"""
     import jax
     import jaxlib
 
     import hrcmap
 
-    source = _source_digest(Path(__file__).resolve().parent, since=hrcmap._IMPORTED_AT)
+    source = _source_digest(Path(__file__).resolve().parent)
     if source is None:
         return None
     client = jax.devices()[0].client
@@ -286,17 +284,11 @@ def _compile(jitted, path: Path, device, args: tuple, static: dict):
 
 
 def _write(path: Path, blob: bytes) -> None:
-    """`blob` to `path` by a rename, as a file only this user may read and write (mkstemp's
-    0600, whatever the umask: _load refuses a file others may write)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(blob)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    # Readable and writable by this user alone, whatever the umask: _load refuses a file
+    # others may write.
+    from ._io import write_bytes_atomic
+
+    write_bytes_atomic(path, blob, sync=False, mode=0o600)
 
 
 def _compile_uncached(lowered):
@@ -315,8 +307,9 @@ def _compile_uncached(lowered):
 
 def _prune(folder: Path) -> None:
     """Keep the :data:`KEEP` most recently used files (a load touches its file; files
-    being written end in .tmp)."""
-    files = sorted(folder.glob("*.bin"), key=lambda f: f.stat().st_mtime)
+    being written start with a dot)."""
+    files = sorted((f for f in folder.glob("*.bin") if not f.name.startswith(".")),
+                   key=lambda f: f.stat().st_mtime)
     for f in files[:-KEEP]:
         f.unlink(missing_ok=True)
 

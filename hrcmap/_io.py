@@ -37,7 +37,7 @@ _MODE = _file_mode()
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
+def atomic_path(path: str | Path, mode: int | None = None) -> Iterator[Path]:
     """A temporary file name next to `path`, renamed over `path` when the block succeeds.
 
     The temporary name keeps `path`'s suffix (matplotlib picks the format from it) and
@@ -49,6 +49,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     - `path`: the final file; its folder must exist. A symbolic link at `path` is
       replaced, its destination is not touched.
+    - `mode`: the file's permissions (default: those ``open`` gives, 0666 less the umask).
 
     **Yields:** the temporary path (an existing, empty file the caller overwrites).
     """
@@ -61,14 +62,15 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         yield tmp
         if not os.path.lexists(tmp):
             return
-        os.chmod(tmp, _MODE)
+        os.chmod(tmp, _MODE if mode is None else mode)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
 
 
-def write_bytes_atomic(path: str | Path, data: bytes, sync: bool = True) -> Path:
+def write_bytes_atomic(path: str | Path, data: bytes, sync: bool = True,
+                       mode: int | None = None) -> Path:
     """Write `data` to `path` atomically (a temporary file renamed over it, module docstring).
 
     **Arguments:**
@@ -78,11 +80,12 @@ def write_bytes_atomic(path: str | Path, data: bytes, sync: bool = True) -> Path
     - `sync`: ``fsync`` the file before the rename (default), so that a crash of the
       machine leaves the old file or the whole new one; without it (a file whose loss
       costs only recomputation) the rename can outlive the data.
+    - `mode`: the file's permissions (default: 0666 less the umask, as ``open``).
 
     **Returns:** `path` as a :class:`~pathlib.Path`.
     """
     path = Path(path)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+    with atomic_path(path, mode) as tmp, open(tmp, "wb") as fh:
         fh.write(data)
         if sync:
             fh.flush()

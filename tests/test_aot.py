@@ -294,7 +294,8 @@ def test_the_source_digest_follows_every_byte(tmp_path):
     (tree / "sub").mkdir(parents=True)
     (tree / "a.py").write_text("x = 1\n")
     (tree / "sub" / "b.py").write_text("y = 2\n")
-    assert _aot._source_digest(tree, since=0.0) is None  # changed since then
+    assert _aot._changed_since(_aot._sources(tree), 0.0)  # changed since then
+    assert not _aot._changed_since(_aot._sources(tree), 2.0 ** 40)
     first = _aot._source_digest(tree)
     assert _aot._source_digest(tree) == first
     (tree / "sub" / "b.py").write_text("y = 3\n")
